@@ -91,38 +91,72 @@ def _check_stable(loop: ClosedLoop, obs_name: str):
         raise Unstable(f"closed loop with {obs_name} is unstable (unstable parameter set): pole {worst:.4g}")
 
 
-def propagate(scn: LinearScenario, obs: Observer, seeds=(0,)) -> tuple[np.ndarray, dict]:
-    """Exact response on the grid ``t = 0, dt, ..., T``; returns ``t`` and outputs of shape (len(t), len(seeds))."""
-    loop = closed_loop(scn, obs)
-    _check_stable(loop, obs.name)
+@dataclass(frozen=True)
+class Schedule:
+    """The run's events on the output grid: ``N`` steps, controller on from ``k_on``, deterministic state resets
+    ``resets[k] = [(index, value), ...]`` and the grid indices ``holds`` at which a new noise sample is drawn."""
+
+    N: int
+    k_on: int
+    resets: dict
+    holds: np.ndarray
+
+
+def schedule(scn: LinearScenario, loop: ClosedLoop) -> Schedule:
     dt, ix = scn.dt, loop.index
     N = _grid_index(scn.T, dt, "T")
-    k_on = min(_grid_index(scn.controller.t_on, dt, "controller.t_on"), N)
-    S = len(seeds)
-
     resets: dict[int, list] = {}
 
     def at(k, idx, value):
         if k < N:
             resets.setdefault(k, []).append((idx, value))
 
-    k_step = _grid_index(scn.reference.step_time, dt, "reference.step_time")
-    at(k_step, ix["r"], scn.reference.amplitude)
+    at(_grid_index(scn.reference.step_time, dt, "reference.step_time"), ix["r"], scn.reference.amplitude)
     k_dist = _grid_index(scn.disturbance.start, dt, "disturbance.start")
-    t_dist = k_dist * dt
-    at(k_dist, ix["s"], math.sin(scn.disturbance.omega * t_dist))
-    at(k_dist, ix["c"], math.cos(scn.disturbance.omega * t_dist))
-    if scn.noise.variance > 0:
-        hold = _grid_index(scn.noise.hold, dt, "noise.hold")
-        holds = np.arange(0, N, hold)
-        sigma = math.sqrt(scn.noise.variance)
-        w = np.column_stack([np.random.default_rng(s).normal(0.0, sigma, len(holds)) for s in seeds])
-        for k, wk in zip(holds, w):
-            at(int(k), ix["w"], wk)
+    at(k_dist, ix["s"], math.sin(scn.disturbance.omega * k_dist * dt))
+    at(k_dist, ix["c"], math.cos(scn.disturbance.omega * k_dist * dt))
+    holds = np.arange(0, N, _grid_index(scn.noise.hold, dt, "noise.hold")) if scn.noise.variance > 0 else \
+        np.zeros(0, dtype=int)
+    return Schedule(N, min(_grid_index(scn.controller.t_on, dt, "controller.t_on"), N), resets, holds)
+
+
+def step_matrices(loop: ClosedLoop, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The exact one-step transitions ``expm(M dt)`` with the controller off and on."""
+    return expm(loop.M[0] * dt), expm(loop.M[1] * dt)
+
+
+def noise_samples(scn: LinearScenario, sched: Schedule, seeds) -> np.ndarray:
+    """The held noise samples of each seed, shape (len(holds), len(seeds)): seed s draws them from
+    ``default_rng(s)``, so a run is reproducible from its seed alone."""
+    sigma = math.sqrt(scn.noise.variance)
+    return np.column_stack([np.random.default_rng(s).normal(0.0, sigma, len(sched.holds)) for s in seeds])
+
+
+def propagate(scn: LinearScenario, obs: Observer, seeds=(0,), noise: np.ndarray | None = None
+              ) -> tuple[np.ndarray, dict]:
+    """Exact response on the grid ``t = 0, dt, ..., T``; returns ``t`` and outputs of shape (len(t), S).
+
+    ``noise`` (shape (len(holds), S)) replaces the seeded noise samples, one column per run; with ``noise``
+    given, ``seeds`` is ignored.
+    """
+    loop = closed_loop(scn, obs)
+    _check_stable(loop, obs.name)
+    dt, ix = scn.dt, loop.index
+    sched = schedule(scn, loop)
+    N, k_on = sched.N, sched.k_on
+    if noise is None:
+        noise = noise_samples(scn, sched, seeds)
+    noise = np.asarray(noise, dtype=float)
+    if noise.ndim != 2 or noise.shape[0] != len(sched.holds):
+        raise ValueError(f"noise must have shape ({len(sched.holds)}, runs): one sample per hold instant; "
+                         f"got shape {noise.shape}")
+    S = noise.shape[1]
+    resets = {k: list(v) for k, v in sched.resets.items()}
+    for k, wk in zip(sched.holds, noise):
+        resets.setdefault(int(k), []).append((ix["w"], wk))
 
     powers, out = [], []
-    for M, rows in zip(loop.M, loop.rows):
-        Phi = expm(M * dt)
+    for Phi, rows in zip(step_matrices(loop, dt), loop.rows):
         P = np.empty((CHUNK + 1,) + Phi.shape)
         P[0] = np.eye(Phi.shape[0])
         for i in range(1, CHUNK + 1):
