@@ -7,11 +7,12 @@ import json
 import os
 import sys
 
-from .observers import OBSERVERS, Unstable
+from .observers import OBSERVERS, Unstable, parse_name
 from .paper import TABLES, paper_row
-from .scenarios import SCENARIOS
+from .expectation import expected_costs
+from .scenarios import SCENARIOS, MountScenario, get_scenario
 from .simulation import simulate
-from .tuning import tune
+from .tuning import minimize, tune
 
 TARGET_JE = 0.01  # the paper's common J_e (Tables 1-2)
 
@@ -38,10 +39,13 @@ def _num(x):
 
 def _fmt_row(row, paper, tuned_from=None):
     def cell(key):
-        std = f" ± {_num(row[key + '_std'])}" if key + "_std" in row else ""
+        std = row.get(key + "_std")
         ref = paper.get(key)
-        diff = f" ({100 * (row[key] / ref - 1):+.1f}%)" if ref else ""
-        return f"{_num(row[key])}{std} / {ref if ref is not None else '-'}{diff}"
+        diff = f"{100 * (row[key] / ref - 1):+.1f}%" if ref else ""
+        if ref and std:  # how many one-run standard deviations the paper's single run lies from the mean
+            diff += f", {(ref - row[key]) / std:+.1f} sd"
+        diff = f" ({diff})" if diff else ""
+        return f"{_num(row[key])}{f' ± {_num(std)}' if std is not None else ''} / {ref if ref is not None else '-'}{diff}"
     omega = f"{row['omega_o']:.2f}" + (f" (paper {tuned_from:.2f})" if tuned_from else "")
     return (f"| {row['observer']} | {omega} | {cell('J_e')} | {cell('J_u')} | {cell('J_f')} "
             f"| {_num(row['J_f_true'])} |")
@@ -81,8 +85,11 @@ def cmd_table(args):
     scenario = table["scenario"]
     overrides = _overrides(args.set)
     mount = args.number == 3
-    if mount and args.tune:
-        raise ValueError("--tune is for Tables 1-2: Table 3's observers were tuned by hand on the real mount")
+    if mount and (args.tune or args.expected):
+        raise ValueError(f"--{'tune' if args.tune else 'expected'} is for Tables 1-2: Table 3's observers were "
+                         f"tuned by hand on the real mount, whose friction and saturation are not linear-Gaussian")
+    if args.expected and args.seeds is not None:
+        raise ValueError("--expected computes the mean over all noise realisations: it takes no --seeds")
     seeds = _seeds(args.seeds if args.seeds is not None else (20 if args.number == 2 else 1))
     if not args.json:  # rows are printed as they finish: an interrupted table keeps what it has done
         if mount:
@@ -92,7 +99,12 @@ def cmd_table(args):
                   "| paper J_u | J_e integral [1e-6 rad s] | J_u integral [N^2 m^2 s] | status |\n"
                   "|---|---|---|---|---|---|---|---|---|", flush=True)
         else:
-            print(f"Table {args.number}: {scenario}, {len(seeds)} seed(s); each cell: ours / paper (difference)\n")
+            if args.expected:
+                print(f"Table {args.number}: {scenario}, expected values in closed form; each cell: mean ± one-run "
+                      f"std / paper (difference, paper's distance from the mean in one-run std)\n")
+            else:
+                print(f"Table {args.number}: {scenario}, {len(seeds)} seed(s); each cell: ours / paper "
+                      f"(difference)\n")
             print("| observer | omega_o | J_e | J_u | J_f | J_f_true |\n|---|---|---|---|---|---|", flush=True)
     rows = []
     for obs in OBSERVERS:
@@ -101,8 +113,10 @@ def cmd_table(args):
             row = _mount_row(obs, paper["omega_o"], overrides, seeds)
             line = _mount_line(row, paper)
         else:
-            omega = tune(obs, scenario, TARGET_JE, overrides, seeds) if args.tune else paper["omega_o"]
-            row = simulate(scenario, obs, omega, overrides, seeds=seeds).summary()
+            omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected) if args.tune \
+                else paper["omega_o"]
+            row = expected_costs(scenario, obs, omega, overrides) if args.expected else \
+                simulate(scenario, obs, omega, overrides, seeds=seeds).summary()
             line = _fmt_row(row, paper, paper["omega_o"] if args.tune else None)
         row["paper"] = paper
         rows.append(row)
@@ -137,13 +151,38 @@ def cmd_sweep(args):
                 out.flush()
 
 
+def _observers(text):
+    """``O[,O...]`` (default: the paper's six), each name checked."""
+    names = [o.strip() for o in text.split(",") if o.strip()] if text else list(OBSERVERS)
+    if not names:
+        raise ValueError(f"--observer {text!r} names no observer; known: {', '.join(OBSERVERS)}")
+    for name in names:
+        parse_name(name)
+    return names
+
+
 def cmd_tune(args):
-    seeds = _seeds(args.seeds)
-    omega = tune(args.observer, args.scenario, args.target, _overrides(args.set), seeds,
-                 bracket=(args.low, args.high))
-    row = simulate(args.scenario, args.observer, omega, _overrides(args.set), seeds=seeds).summary()
-    print(json.dumps([row], indent=2) if args.json else f"{args.observer}: omega_o = {omega:.4f} "
-          f"(J_e = {row['J_e']:.6f}, J_u = {row['J_u']:.4f}, J_f = {row['J_f']:.4f})")
+    overrides = _overrides(args.set)
+    linear = not isinstance(get_scenario(args.scenario), MountScenario)
+    rows = []
+    for obs in _observers(args.observer):
+        seeds = _seeds(args.seeds)
+        if args.minimize:  # closed-form expectation on the linear scenarios, Monte Carlo seeds on the mount
+            omega, _ = minimize(obs, args.scenario, args.minimize, overrides, seeds, (args.low, args.high),
+                                expected=linear, max_J_u=args.max_J_u)
+        else:
+            omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high))
+        row = expected_costs(args.scenario, obs, omega, overrides) if args.minimize and linear else \
+            simulate(args.scenario, obs, omega, overrides, seeds=seeds).summary()
+        rows.append(row)
+        if not args.json:
+            what = f"minimises E[{args.minimize}]" if args.minimize and linear else \
+                f"minimises {args.minimize}" if args.minimize else f"gives {args.target:g}"
+            print(f"{obs}: omega_o = {omega:.4f} {what} (" + ", ".join(
+                f"{k} = {row[k]:.6g}" + (f" ± {row[k + '_std']:.3g}" if k + "_std" in row else "")
+                for k in ("J_e", "J_u", "J_f")) + ")", flush=True)
+    if args.json:
+        print(json.dumps(rows, indent=2))
 
 
 def cmd_plot(args):
@@ -203,6 +242,8 @@ def main(argv=None):
     p = sub.add_parser("table", help="reproduce a table of the paper, ours beside the paper's")
     p.add_argument("number", type=int, choices=sorted(TABLES))
     p.add_argument("--tune", action="store_true", help="tune each omega_o to the common J_e = 0.01")
+    p.add_argument("--expected", action="store_true",
+                   help="expected costs and one-run std in closed form (no Monte Carlo)")
     common(p)
     p.set_defaults(func=cmd_table)
 
@@ -214,10 +255,14 @@ def main(argv=None):
     common(p)
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target")
-    p.add_argument("--observer", required=True)
+    p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target, or that minimises a cost")
+    p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
     p.add_argument("--scenario", default="sim-clean", choices=list(SCENARIOS))
     p.add_argument("--target", type=float, default=TARGET_JE)
+    p.add_argument("--minimize", default=None, choices=["J_e", "J_u", "J_f", "J_f_true"],
+                   help="find the omega_o that minimises this cost (its expectation on the linear scenarios)")
+    p.add_argument("--max-J-u", dest="max_J_u", type=float, default=None,
+                   help="with --minimize: bound the control effort, J_u <= this")
     p.add_argument("--low", type=float, default=1.0)
     p.add_argument("--high", type=float, default=1e4)
     common(p)

@@ -1,33 +1,62 @@
-"""Find the observer bandwidth omega_o at which the tracking cost J_e reaches a target (paper section 5)."""
+"""Observer bandwidth selection: the omega_o at which J_e reaches a target (paper section 5), and the omega_o
+that minimises a cost under measurement noise (the trade-off the paper's ISS bound implies)."""
 from __future__ import annotations
 
-import numpy as np
-from scipy.optimize import brentq
+import functools
 
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from .expectation import COSTS, expected_costs
 from .observers import Unstable
 from .simulation import simulate
 
 
-def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: dict | None = None, seeds=(0,),
-         bracket=(1.0, 1e4), cost: str = "J_e", points: int = 25) -> float:
-    """The smallest omega_o in ``bracket`` at which mean ``cost`` over ``seeds`` falls to ``target``.
+def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool):
+    """``omega_o -> costs``: means over ``seeds`` (common random numbers across calls), or with ``expected`` the
+    closed-form expectations over all noise realisations; every cost ``inf`` where the observer or loop is
+    unstable. Cached, so a cost and its constraint share one run."""
 
-    J_e falls with omega_o until measurement noise takes over, so the search scans ``points`` log-spaced values
-    for the first crossing and refines it by Brent's method on log omega_o (common random numbers across the
-    evaluations). Raises ValueError when no omega_o in the bracket reaches the target.
-    """
-    if not target > 0:
-        raise ValueError(f"target {cost}={target!r} is not allowed: it must be > 0")
+    @functools.lru_cache(maxsize=None)
+    def costs(omega_o: float) -> dict:
+        try:
+            if expected:
+                return expected_costs(scenario, observer, omega_o, overrides, std=False)
+            return simulate(scenario, observer, omega_o, overrides, seeds=seeds).summary()
+        except Unstable:
+            return dict.fromkeys(COSTS, np.inf)
+    return costs
+
+
+def _cost(cost: str) -> str:
+    if cost not in COSTS:
+        raise ValueError(f"cost {cost!r} is not allowed; known: {', '.join(COSTS)}")
+    return cost
+
+
+def _check_bracket(bracket):
     lo, hi = bracket
     if not 0 < lo < hi:
         raise ValueError(f"bracket={bracket!r} is not allowed: need 0 < low < high")
+    return lo, hi
+
+
+def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: dict | None = None, seeds=(0,),
+         bracket=(1.0, 1e4), cost: str = "J_e", points: int = 25, expected: bool = False) -> float:
+    """The smallest omega_o in ``bracket`` at which ``cost`` (see :func:`evaluator`) falls to ``target``.
+
+    J_e falls with omega_o until measurement noise takes over, so the search scans ``points`` log-spaced values
+    for the first crossing and refines it by Brent's method on log omega_o. Raises ValueError when no omega_o
+    in the bracket reaches the target.
+    """
+    if not target > 0:
+        raise ValueError(f"target {cost}={target!r} is not allowed: it must be > 0")
+    lo, hi = _check_bracket(bracket)
+    _cost(cost)
+    costs = evaluator(observer, scenario, overrides, seeds, expected)
 
     def excess(log_w):
-        try:
-            value = np.mean(simulate(scenario, observer, float(np.exp(log_w)), overrides, seeds=seeds).costs[cost])
-        except Unstable:  # unstable observer or closed loop at this omega_o
-            return np.inf
-        return value - target
+        return costs(float(np.exp(log_w)))[cost] - target
 
     grid = np.linspace(np.log(lo), np.log(hi), points)
     values = np.array([excess(g) for g in grid])
@@ -40,3 +69,48 @@ def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: d
     if k == 0:
         raise ValueError(f"{cost} of {observer} is already below {target:g} at omega_o={lo:g}: lower the bracket")
     return float(np.exp(brentq(excess, grid[k - 1], grid[k], xtol=1e-6)))
+
+
+def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: dict | None = None, seeds=(0,),
+             bracket=(1.0, 1e4), points: int = 41, expected: bool = True, max_J_u: float | None = None
+             ) -> tuple[float, float]:
+    """``(omega_o, cost)`` at the least ``cost`` over ``bracket``, optionally with the control effort bounded,
+    ``J_u <= max_J_u``.
+
+    Under noise a larger omega_o rejects the disturbance better but passes more noise. A log-spaced scan of
+    ``points`` values finds the best admissible cell (unstable bands are ``inf``); a bounded Brent search on log
+    omega_o refines it, or, where the effort bound is what stops it, Brent's root finder puts omega_o on the bound.
+    Raises ValueError when no omega_o is admissible or the least cost sits on the bracket's edge.
+    """
+    lo, hi = _check_bracket(bracket)
+    if max_J_u is not None and not max_J_u > 0:
+        raise ValueError(f"max_J_u={max_J_u!r} is not allowed: it must be > 0")
+    costs = evaluator(observer, scenario, overrides, seeds, expected)
+    _cost(cost)
+
+    def objective(g):
+        c = costs(float(np.exp(g)))
+        return np.inf if max_J_u and not c["J_u"] <= max_J_u else c[cost]
+
+    grid = np.linspace(np.log(lo), np.log(hi), points)
+    values = np.array([objective(g) for g in grid])
+    if not np.isfinite(values).any():
+        limit = f" with J_u <= {max_J_u:g}" if max_J_u else ""
+        raise ValueError(f"no omega_o in [{lo:g}, {hi:g}] gives {observer} in {scenario} a stable loop{limit}")
+    k = int(np.argmin(values))
+    if k in (0, points - 1):
+        raise ValueError(f"{cost} of {observer} in {scenario} is least at the bracket's edge omega_o="
+                         f"{np.exp(grid[k]):.4g} ({cost} = {values[k]:.4g}): widen the bracket [{lo:g}, {hi:g}]"
+                         + ("" if max_J_u else " or bound the control effort (max_J_u)"))
+    candidates = [(values[k], grid[k])]
+    sides = [(grid[k - 1], grid[k]), (grid[k], grid[k + 1])]
+    for (a, b), neighbour in zip(sides, (values[k - 1], values[k + 1])):
+        if np.isfinite(neighbour):
+            res = minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": 1e-6})
+            candidates.append((res.fun, res.x))
+        elif max_J_u:  # the effort bound stops the descent: omega_o where J_u reaches it
+            edge = a if b == grid[k] else b
+            g = brentq(lambda x: costs(float(np.exp(x)))["J_u"] - max_J_u, grid[k], edge, xtol=1e-9)
+            candidates.append((objective(g), g))
+    best, g = min(candidates)
+    return float(np.exp(g)), float(best)

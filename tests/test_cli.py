@@ -72,3 +72,13 @@ def test_seeds_and_sweep_values_are_checked_up_front(tmp_path, capsys):
     assert main(["sweep", "--observer", "eso3", "--scenario", "sim-clean", "--omega-o", "80", "-1",
                  "--out", str(out)]) == 2
     assert "-1" in capsys.readouterr().err and not out.exists()
+
+
+def test_table2_expected_json_and_its_refusals(capsys):
+    rows = run_json(capsys, "table", "2", "--expected", "--set", "T=8")
+    assert [r["observer"] for r in rows][0] == "eso3"
+    assert all(r["J_u_std"] > 0 and r["paper"]["J_u"] for r in rows)
+    assert main(["table", "3", "--expected"]) == 2
+    assert "--expected is for Tables 1-2" in capsys.readouterr().err
+    assert main(["table", "2", "--expected", "--seeds", "4"]) == 2
+    assert "no --seeds" in capsys.readouterr().err

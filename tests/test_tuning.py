@@ -18,3 +18,33 @@ def test_unreachable_target_is_a_clear_error():
         tune("eso3", "sim-clean", 0.5, bracket=(200.0, 500.0), points=5)
     with pytest.raises(ValueError, match="target"):
         tune("eso3", "sim-clean", -1.0)
+
+
+def test_minimize_finds_a_local_minimum_of_the_expected_tracking_error():
+    from adrc_mj.expectation import expected_costs
+    from adrc_mj.tuning import minimize
+    omega, J_e = minimize("reso", "sim-noisy", "J_e", bracket=(20.0, 2000.0), points=21, max_J_u=100.0)
+    assert expected_costs("sim-noisy", "reso", omega, std=False)["J_e"] == pytest.approx(J_e, rel=1e-12)
+    for nearby in (0.97 * omega, 1.03 * omega):
+        row = expected_costs("sim-noisy", "reso", nearby, std=False)
+        assert row["J_e"] > J_e
+    assert expected_costs("sim-noisy", "reso", omega, std=False)["J_u"] < 100.0  # an interior minimum
+
+
+def test_minimize_with_an_active_effort_bound_lands_on_it():
+    from adrc_mj.expectation import expected_costs
+    from adrc_mj.tuning import minimize
+    omega, J_e = minimize("eso3", "sim-noisy", "J_e", bracket=(20.0, 2000.0), points=21, max_J_u=100.0)
+    row = expected_costs("sim-noisy", "eso3", omega, std=False)
+    assert row["J_u"] == pytest.approx(100.0, rel=1e-6)
+    assert expected_costs("sim-noisy", "eso3", 0.97 * omega, std=False)["J_e"] > J_e
+
+
+def test_minimize_errors_name_the_problem():
+    from adrc_mj.tuning import minimize
+    with pytest.raises(ValueError, match="bracket's edge"):  # J_e alone keeps falling toward the noise floor
+        minimize("eso3", "sim-noisy", "J_e", bracket=(20.0, 2000.0), points=11)
+    with pytest.raises(ValueError, match="max_J_u=-1"):
+        minimize("eso3", "sim-noisy", "J_e", max_J_u=-1.0)
+    with pytest.raises(ValueError, match="cost 'J_x'"):
+        minimize("eso3", "sim-noisy", "J_x")
