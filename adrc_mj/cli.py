@@ -1,15 +1,15 @@
-"""Command line: ``adrc-mj simulate | table | sweep | tune | plot | video``."""
+"""Command line: ``adrc-mj simulate | table | tune | sweep | export | plot-sweep | bode | plot | video``."""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import sys
 
-from .observers import OBSERVERS, Unstable, parse_name
+from .observers import OBSERVERS, parse_name
 from .paper import TABLES, paper_row
 from .expectation import expected_costs
+from .sweep import evaluate
 from .scenarios import SCENARIOS, MountScenario, get_scenario
 from .simulation import simulate
 from .tuning import minimize, tune
@@ -45,7 +45,8 @@ def _fmt_row(row, paper, tuned_from=None):
         if ref and std:  # how many one-run standard deviations the paper's single run lies from the mean
             diff += f", {(ref - row[key]) / std:+.1f} sd"
         diff = f" ({diff})" if diff else ""
-        return f"{_num(row[key])}{f' ± {_num(std)}' if std is not None else ''} / {ref if ref is not None else '-'}{diff}"
+        spread = f" ± {_num(std)}" if std is not None else ""
+        return f"{_num(row[key])}{spread} / {ref if ref is not None else '-'}{diff}"
     omega = f"{row['omega_o']:.2f}" + (f" (paper {tuned_from:.2f})" if tuned_from else "")
     return (f"| {row['observer']} | {omega} | {cell('J_e')} | {cell('J_u')} | {cell('J_f')} "
             f"| {_num(row['J_f_true'])} |")
@@ -57,18 +58,6 @@ def cmd_simulate(args):
     row = res.summary()
     print(json.dumps([row], indent=2) if args.json else
           "  ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
-
-
-def _mount_row(obs, omega, overrides, seeds):
-    from .replay import Diverged
-    try:
-        row = simulate("mount", obs, omega, overrides, seeds=seeds).summary()
-        row["status"] = f"torque saturated {100 * row['saturated']:.0f} % of the time" if row["saturated"] else "ok"
-    except Diverged as err:
-        row = {"observer": obs, "omega_o": omega, "status": f"diverged at t={err.t:.2f} s"}
-    except Unstable:
-        row = {"observer": obs, "omega_o": omega, "status": "observer unstable"}
-    return row
 
 
 def _mount_line(row, paper):
@@ -110,7 +99,7 @@ def cmd_table(args):
     for obs in OBSERVERS:
         paper = paper_row(args.number, obs)
         if mount:
-            row = _mount_row(obs, paper["omega_o"], overrides, seeds)
+            row = evaluate("mount", obs, paper["omega_o"], overrides, seeds)
             line = _mount_line(row, paper)
         else:
             omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected) if args.tune \
@@ -126,29 +115,40 @@ def cmd_table(args):
         print(json.dumps(rows, indent=2))
 
 
+def _override_grid(pairs):
+    """``--set KEY=V`` or ``KEY=V1,V2,...`` (one more axis of the grid)."""
+    return {k: v.split(",") if "," in v else v for k, v in _overrides(pairs).items()}
+
+
 def cmd_sweep(args):
-    """One row per omega_o, printed (and appended to --out as JSON lines) as soon as it is done."""
-    overrides = _overrides(args.set)
-    seeds = _seeds(args.seeds)
-    bad = [w for w in args.omega_o if not w > 0]
-    if bad:
-        raise ValueError(f"--omega-o {bad[0]:g} is not allowed: every omega_o must be > 0")
-    with open(args.out, "a") if args.out else contextlib.nullcontext() as out:
-        for omega in args.omega_o:
-            if args.scenario == "mount":
-                row = _mount_row(args.observer, omega, overrides, seeds)
-            else:
-                try:
-                    row = simulate(args.scenario, args.observer, omega, overrides, seeds=seeds).summary()
-                    row["status"] = "ok"
-                except Unstable:
-                    row = {"observer": args.observer, "omega_o": omega, "status": "unstable"}
-            row["scenario"] = args.scenario
-            print(json.dumps(row) if args.json else "  ".join(
-                f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
-            if out:
-                out.write(json.dumps(row) + "\n")
-                out.flush()
+    """The grid observers x omega_o x seeds x overrides, appended to --out as each run finishes; resumable."""
+    from .sweep import grid, parse_omegas, sweep
+    omegas = [w for text in args.omega_o for w in parse_omegas(text)]
+    runs = grid(args.scenario, _observers(args.observer), omegas, _seeds(args.seeds), _override_grid(args.set))
+    counts = sweep(runs, args.out, args.backend, args.address, args.jobs, progress=not args.no_progress)
+    print(f"{args.out}: {counts['done']} runs done, {counts['skipped']} already there, {len(runs)} in the grid")
+
+
+def cmd_export(args):
+    from .sweep import export, read_rows
+    if not os.path.exists(args.file):
+        raise ValueError(f"sweep file {args.file!r} does not exist")
+    rows = read_rows(args.file)
+    print(f"{export(rows, args.out)}: {len(rows)} rows")
+
+
+def cmd_plot_sweep(args):
+    from .plots import sweep_figure
+    from .sweep import read_rows
+    if not os.path.exists(args.file):
+        raise ValueError(f"sweep file {args.file!r} does not exist")
+    rows = read_rows(args.file)
+    if not rows:
+        raise ValueError(f"sweep file {args.file!r} has no rows")
+    scenarios = sorted({r["scenario"] for r in rows})
+    name = os.path.splitext(os.path.basename(args.file))[0]
+    print(sweep_figure(rows, os.path.join(args.out, f"{name}.png"), title=f"sweep {name} ({', '.join(scenarios)}): "
+                       "mean over seeds, band from least to largest; x: unstable or diverged"))
 
 
 def _observers(text):
@@ -183,6 +183,23 @@ def cmd_tune(args):
                 for k in ("J_e", "J_u", "J_f")) + ")", flush=True)
     if args.json:
         print(json.dumps(rows, indent=2))
+
+
+def cmd_bode(args):
+    from .frequency import h2_table
+    from .plots import bode_figure
+    overrides = _overrides(args.set)
+    path = os.path.join(args.out, f"bode-{args.scenario}.png")
+    bode_figure(args.scenario, path, overrides=overrides)
+    rows = h2_table(args.scenario, overrides=overrides)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return
+    print(f"{path}\n\nnoise-to-torque and noise-to-estimate norms for samples held {rows[0]['hold']:g} s: RMS "
+          f"output per unit RMS noise (N m/rad, (rad/s^2)/rad)\n")
+    print("| observer | omega_o | w -> tau | w -> f_hat |\n|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['observer']} | {r['omega_o']:g} | {r['h2_tau']:.4g} | {r['h2_f_hat']:.4g} |")
 
 
 def cmd_plot(args):
@@ -247,13 +264,30 @@ def main(argv=None):
     common(p)
     p.set_defaults(func=cmd_table)
 
-    p = sub.add_parser("sweep", help="run one observer over several omega_o (rows written as they finish)")
-    p.add_argument("--observer", required=True)
-    p.add_argument("--scenario", default="mount", choices=list(SCENARIOS))
-    p.add_argument("--omega-o", type=float, nargs="+", required=True)
-    p.add_argument("--out", default=None, help="append each row to this JSON-lines file")
-    common(p)
+    p = sub.add_parser("sweep", help="the grid observers x omega_o x seeds x overrides, in parallel, resumable")
+    p.add_argument("--scenario", required=True, choices=list(SCENARIOS))
+    p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
+    p.add_argument("--omega-o", nargs="+", required=True, metavar="LIST|START:STOP:N[:log]",
+                   help="omega_o values: 80,140,450 or 10:1000:25:log")
+    p.add_argument("--seeds", type=int, default=1, help="noise seeds 0..N-1 per point")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE[,VALUE...]",
+                   help="override a scenario parameter; several values add an axis to the grid")
+    p.add_argument("--out", required=True, help="JSON-lines file; rows are appended, done runs are skipped")
+    p.add_argument("--backend", default="local", choices=["local", "dask", "ray"])
+    p.add_argument("--address", default=None, help="scheduler address for dask (tcp://host:8786) or ray")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("export", help="a sweep file as CSV or Parquet")
+    p.add_argument("file")
+    p.add_argument("--out", required=True, help="OUT.csv or OUT.parquet")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("plot-sweep", help="J_u and J_e against omega_o from a sweep file")
+    p.add_argument("file")
+    p.add_argument("--out", default="figures")
+    p.set_defaults(func=cmd_plot_sweep)
 
     p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target, or that minimises a cost")
     p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
@@ -267,6 +301,13 @@ def main(argv=None):
     p.add_argument("--high", type=float, default=1e4)
     common(p)
     p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser("bode", help="the six observers' closed-loop frequency responses and noise H2 norms")
+    p.add_argument("--scenario", default="sim-noisy", choices=list(SCENARIOS))
+    p.add_argument("--out", default="figures")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true", help="print the norms as JSON")
+    p.set_defaults(func=cmd_bode)
 
     p = sub.add_parser("plot", help="Figure 1 or 2 (sim-clean, sim-noisy) or Figure 4 (mount), all six observers")
     p.add_argument("--scenario", default="sim-clean", choices=list(SCENARIOS))
