@@ -1,8 +1,8 @@
 """Sweeps: the grid observers x omega_o x seeds x overrides, run on all cores or a cluster, written as it goes.
 
 Each run is one :func:`evaluate` call, independent of the others, so the grid is an embarrassingly parallel map
-and one code path serves every backend: joblib's ``Parallel`` with ``loky`` processes (``local``), a Dask
-distributed client (``dask``) or Ray (``ray``), results taken in completion order. Each row is appended to a
+of :func:`run_one`: joblib's ``Parallel`` with ``loky`` processes (``local``) or a Dask distributed client
+(``dask``), or Ray tasks (``ray``), results taken in completion order. Each row is appended to a
 JSON-lines file and flushed the moment its run finishes, so a crash or Ctrl-C loses only the runs in flight, and
 running the same sweep again skips every run already in the file.
 """
@@ -199,7 +199,6 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
     else:
         try:
             import ray
-            from ray.util.joblib import register_ray
         except ImportError:
             raise ValueError("backend 'ray' needs ray: pip install 'adrc-mj[ray]'") from None
         if address and address != "auto":
@@ -209,26 +208,26 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
                      include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as err:
             raise ValueError(f"cannot start or reach Ray at --address {address!r}: {err}") from None
-        register_ray()
         try:
-            with joblib.parallel_config(backend="ray", n_jobs=-1):
-                yield
+            yield
         finally:
             ray.shutdown()
 
 
-def _results(todo: list[Run]):
-    """Rows in completion order. joblib's Ray backend cannot stream results, so there the runs go in batches of
-    four per worker, each batch written when it is done (a crash then loses at most the batch in flight)."""
+def _results(todo: list[Run], backend: str):
+    """Rows in completion order, from joblib's ``Parallel`` under the active backend. joblib's Ray backend can
+    neither stream results nor keep its pool between calls (about 1.4 s each), so Ray gets its own futures:
+    one task per run, taken as they finish."""
     import joblib
-    from joblib.parallel import get_active_backend
-    backend, _ = get_active_backend()
-    if backend.supports_return_generator:
+    if backend != "ray":
         yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_one)(r) for r in todo)
         return
-    batch = 4 * joblib.effective_n_jobs()
-    for k in range(0, len(todo), batch):
-        yield from joblib.Parallel()(joblib.delayed(run_one)(r) for r in todo[k:k + batch])
+    import ray
+    task = ray.remote(num_cpus=1)(run_one)
+    pending = [task.remote(r) for r in todo]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(ready[0])
 
 
 def sweep(runs: list[Run], out, backend: str = "local", address: str | None = None, n_jobs: int | None = None,
@@ -244,7 +243,7 @@ def sweep(runs: list[Run], out, backend: str = "local", address: str | None = No
     if todo:
         with _backend(backend, address, n_jobs), open(out, "a") as fh, \
                 tqdm(total=len(runs), initial=len(runs) - len(todo), disable=not progress, unit="run") as bar:
-            for row in _results(todo):
+            for row in _results(todo, backend):
                 fh.write(json.dumps(row) + "\n")
                 fh.flush()
                 done += 1
