@@ -125,7 +125,12 @@ def cmd_sweep(args):
     from .sweep import grid, parse_omegas, sweep
     omegas = [w for text in args.omega_o for w in parse_omegas(text)]
     runs = grid(args.scenario, _observers(args.observer), omegas, _seeds(args.seeds), _override_grid(args.set))
-    counts = sweep(runs, args.out, args.backend, args.address, args.jobs, progress=not args.no_progress)
+    try:
+        counts = sweep(runs, args.out, args.backend, args.address, args.jobs, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"\nadrc-mj: interrupted; every finished run is in {args.out}: the same command resumes",
+              file=sys.stderr)
+        raise
     print(f"{args.out}: {counts['done']} runs done, {counts['skipped']} already there, {len(runs)} in the grid")
 
 
@@ -337,6 +342,8 @@ def main(argv=None):
     except (ValueError, FloatingPointError, RuntimeError) as err:
         print(f"adrc-mj: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130
     except BrokenPipeError:  # output piped into head & co.: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

@@ -139,3 +139,15 @@ def test_sweep_cli_and_plot(tmp_path, capsys):
     assert main(["plot-sweep", str(tmp_path / "none.jsonl")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert json.loads(out.read_text().splitlines()[0])["overrides"] == {"T": "4"}
+
+
+def test_ray_gives_the_same_numbers(tmp_path):
+    pytest.importorskip("ray")  # optional extra: run where it is installed
+    runs = _grid()[:6]
+    sweep(runs, tmp_path / "local.jsonl", "local", n_jobs=1, progress=False)
+    sweep(runs, tmp_path / "ray.jsonl", "ray", n_jobs=2, progress=False)
+    a, b = _by_key(tmp_path / "local.jsonl"), _by_key(tmp_path / "ray.jsonl")
+    assert a.keys() == b.keys() and len(a) == 6
+    assert all(a[k]["J_u"] == b[k]["J_u"] and a[k]["J_e"] == b[k]["J_e"] for k in a)
+    with pytest.raises(ValueError, match="cannot reach the Ray cluster at --address '127.0.0.1:9'"):
+        sweep(runs, tmp_path / "x.jsonl", "ray", address="127.0.0.1:9", progress=False)
