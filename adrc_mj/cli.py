@@ -12,7 +12,7 @@ from .expectation import expected_costs
 from .sweep import evaluate
 from .scenarios import SCENARIOS, MountScenario, get_scenario
 from .simulation import simulate
-from .tuning import minimize, tune
+from .tuning import AtBracketEdge, minimize, tune
 
 TARGET_JE = 0.01  # the paper's common J_e (Tables 1-2)
 
@@ -172,17 +172,24 @@ def cmd_tune(args):
     rows = []
     for obs in _observers(args.observer):
         seeds = _seeds(args.seeds)
+        status = "ok"
         if args.minimize:  # closed-form expectation on the linear scenarios, Monte Carlo seeds on the mount
-            omega, _ = minimize(obs, args.scenario, args.minimize, overrides, seeds, (args.low, args.high),
-                                expected=linear, max_J_u=args.max_J_u)
+            try:
+                omega, _ = minimize(obs, args.scenario, args.minimize, overrides, seeds, (args.low, args.high),
+                                    expected=linear, max_J_u=args.max_J_u)
+            except AtBracketEdge as edge:  # a result for this observer, not a failure of the others
+                omega, status = edge.omega_o, str(edge)
         else:
             omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high))
         row = expected_costs(args.scenario, obs, omega, overrides) if args.minimize and linear else \
             simulate(args.scenario, obs, omega, overrides, seeds=seeds).summary()
+        row["status"] = status
         rows.append(row)
         if not args.json:
             what = f"minimises E[{args.minimize}]" if args.minimize and linear else \
                 f"minimises {args.minimize}" if args.minimize else f"gives {args.target:g}"
+            if status != "ok":
+                what = "is the bracket's edge, no interior minimum"
             print(f"{obs}: omega_o = {omega:.4f} {what} (" + ", ".join(
                 f"{k} = {row[k]:.6g}" + (f" ± {row[k + '_std']:.3g}" if k + "_std" in row else "")
                 for k in ("J_e", "J_u", "J_f")) + ")", flush=True)

@@ -85,7 +85,8 @@ def loop_lti(scenario, observer: str, omega_o: float | None = None, overrides: d
     M, rows = loop.M[1], loop.rows[1]
     rest = np.setdiff1d(np.arange(n), keep)
     # Restricting to plant + observer is exact only if no exogenous state depends on them.
-    assert not np.any(M[np.ix_(rest, keep)]), "closed_loop: an exogenous state depends on the plant or observer"
+    if np.any(M[np.ix_(rest, keep)]):
+        raise RuntimeError("closed_loop: an exogenous state depends on the plant or observer")
     out = [linear.OUTPUTS.index(k) for k in OUTPUTS]
     return LTI(A=M[np.ix_(keep, keep)], B=M[np.ix_(keep, inputs)], C=rows[np.ix_(out, keep)],
                D=rows[np.ix_(out, inputs)], hold=float(lin.noise.hold), observer=observer, omega_o=float(omega_o))

@@ -71,6 +71,14 @@ def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: d
     return float(np.exp(brentq(excess, grid[k - 1], grid[k], xtol=1e-6)))
 
 
+class AtBracketEdge(ValueError):
+    """The least cost over the scanned bracket is at one of its ends: no interior minimum was found."""
+
+    def __init__(self, message: str, omega_o: float):
+        super().__init__(message)
+        self.omega_o = omega_o
+
+
 def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: dict | None = None, seeds=(0,),
              bracket=(1.0, 1e4), points: int = 41, expected: bool = True, max_J_u: float | None = None
              ) -> tuple[float, float]:
@@ -99,9 +107,9 @@ def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: 
         raise ValueError(f"no omega_o in [{lo:g}, {hi:g}] gives {observer} in {scenario} a stable loop{limit}")
     k = int(np.argmin(values))
     if k in (0, points - 1):
-        raise ValueError(f"{cost} of {observer} in {scenario} is least at the bracket's edge omega_o="
-                         f"{np.exp(grid[k]):.4g} ({cost} = {values[k]:.4g}): widen the bracket [{lo:g}, {hi:g}]"
-                         + ("" if max_J_u else " or bound the control effort (max_J_u)"))
+        raise AtBracketEdge(f"{cost} of {observer} in {scenario} is least at the bracket's edge omega_o="
+                            f"{np.exp(grid[k]):.4g} ({cost} = {values[k]:.4g}): widen the bracket [{lo:g}, {hi:g}]"
+                            + ("" if max_J_u else " or bound the control effort (max_J_u)"), float(np.exp(grid[k])))
     candidates = [(values[k], grid[k])]
     sides = [(grid[k - 1], grid[k]), (grid[k], grid[k + 1])]
     for (a, b), neighbour in zip(sides, (values[k - 1], values[k + 1])):

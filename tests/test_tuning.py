@@ -42,7 +42,8 @@ def test_minimize_with_an_active_effort_bound_lands_on_it():
 
 def test_minimize_errors_name_the_problem():
     from adrc_mj.tuning import minimize
-    with pytest.raises(ValueError, match="bracket's edge"):  # J_e alone keeps falling toward the noise floor
+    from adrc_mj.tuning import AtBracketEdge
+    with pytest.raises(AtBracketEdge, match="bracket's edge"):  # J_e alone keeps falling toward the noise floor
         minimize("eso3", "sim-noisy", "J_e", bracket=(20.0, 2000.0), points=11)
     with pytest.raises(ValueError, match="max_J_u=-1"):
         minimize("eso3", "sim-noisy", "J_e", max_J_u=-1.0)
