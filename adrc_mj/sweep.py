@@ -14,6 +14,7 @@ import json
 import math
 import os
 import socket
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -203,9 +204,12 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
             raise ValueError("backend 'ray' needs ray: pip install 'adrc-mj[ray]'") from None
         if address and address != "auto":
             _reachable(address, "Ray cluster")
+        # Ray workers put the driver's working directory first on sys.path; started from a source checkout
+        # they would import its adrc_mj/ (which lacks models/ and envs/) instead of the installed package.
         try:
-            ray.init(address=address or None, num_cpus=None if address else (n_jobs or os.cpu_count()),
-                     include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
+            with contextlib.chdir(tempfile.gettempdir()):
+                ray.init(address=address or None, num_cpus=None if address else (n_jobs or os.cpu_count()),
+                         include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as err:
             raise ValueError(f"cannot start or reach Ray at --address {address!r}: {err}") from None
         try:
