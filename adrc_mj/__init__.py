@@ -5,13 +5,14 @@ import os
 # MuJoCo picks its OpenGL platform when it first renders; off-screen EGL (Mesa on a CPU-only machine) is the
 # one that works headless. A user's own MUJOCO_GL wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
+from .expectation import expected_costs
 from .observers import OBSERVERS, am_kappa, check_am_kappa, make_observer
 from .scenarios import SCENARIOS, get_scenario
 from .simulation import Result, simulate
-from .tuning import tune
+from .tuning import minimize, tune
 
-__all__ = ["OBSERVERS", "SCENARIOS", "Result", "am_kappa", "check_am_kappa", "get_scenario", "make_observer",
-           "simulate", "tune"]
+__all__ = ["OBSERVERS", "SCENARIOS", "Result", "am_kappa", "check_am_kappa", "expected_costs", "get_scenario",
+           "make_observer", "minimize", "simulate", "tune"]
 __version__ = "0.1.0"
 
 from .policy import ADRCPolicy  # noqa: E402
