@@ -72,10 +72,11 @@ def main():
         except ValueError as err:  # e.g. the backend is not installed
             print(f"| {backend} | {err} | | | | |")
             continue
-        slope = (t_all - t_small) / (len(runs) - n_small)
+        slope = (t_all - t_small) / (len(runs) - n_small)  # parallel seconds per run, start-up excluded
+        efficiency = serial / (args.jobs * slope * len(runs))
+        overhead = args.jobs * slope - serial / len(runs)
         print(f"| {backend} | {t_all:.2f} | {serial / t_all:.2f} | {t_all - slope * len(runs):.2f} | "
-              f"{serial / (args.jobs * slope * len(runs)):.2f} | {1e3 * (args.jobs * slope - serial / len(runs)):.1f} |",
-              flush=True)
+              f"{efficiency:.2f} | {1e3 * overhead:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
