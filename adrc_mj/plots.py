@@ -85,17 +85,15 @@ def sweep_figure(rows, path, title=None):
     fig, axes = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
     for (obs, sets), members in sorted(groups.items()):
         label = obs + "".join(f", {k}={v}" for k, v in sets)
-        ok = [r for r in members if r.get("J_e") is not None]
-        omegas = sorted({r["omega_o"] for r in ok})
+        omegas = sorted({r["omega_o"] for r in members})  # with the failed points, where the curve breaks
         color = None
         for ax, key in zip(axes, ("J_u", "J_e")):
-            values = [[r[key] for r in ok if r["omega_o"] == w] for w in omegas]
-            if omegas:
-                mean = [float(np.mean(v)) for v in values]
+            values = [[r[key] for r in members if r["omega_o"] == w and r.get(key) is not None] for w in omegas]
+            if any(values):
+                mean, low, high = (np.array([f(v) if v else np.nan for v in values]) for f in (np.mean, min, max))
                 line, = ax.plot(omegas, mean, marker=".", lw=1.0, label=label, color=color)
                 color = line.get_color()
-                ax.fill_between(omegas, [min(v) for v in values], [max(v) for v in values], alpha=0.2,
-                                color=color, lw=0)
+                ax.fill_between(omegas, low, high, alpha=0.2, color=color, lw=0)
             bad = sorted({r["omega_o"] for r in members if r.get("J_e") is None})
             if bad:
                 ax.plot(bad, np.zeros(len(bad)), "x", color=color or "k", ms=5,

@@ -15,6 +15,7 @@ import math
 import os
 import socket
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 
@@ -30,7 +31,7 @@ FIELDS = ("scenario", "observer", "omega_o", "seed", "overrides", "status", "J_e
 
 @dataclass(frozen=True)
 class Run:
-    """One point of the grid; ``overrides`` as sorted (key, value-string) pairs so that a run is hashable."""
+    """One point of the grid; ``overrides`` as sorted (key, value) pairs so that a run is hashable."""
 
     scenario: str
     observer: str
@@ -43,9 +44,22 @@ class Run:
         return self.scenario, self.observer, float(self.omega_o), int(self.seed), self.overrides
 
 
+def _value(v):
+    """An override value as the rows carry it: a number where it reads as one (so exported columns are numeric,
+    and ``2.5`` from the command line and 2.5 from a file are the same run)."""
+    if isinstance(v, str):
+        for cast in (int, float):
+            try:
+                return cast(v.strip())
+            except ValueError:
+                pass
+        return v.strip()
+    return v
+
+
 def _key_of(row: dict) -> tuple:
     return (row["scenario"], row["observer"], float(row["omega_o"]), int(row["seed"]),
-            tuple(sorted(row.get("overrides", {}).items())))
+            tuple(sorted((k, _value(v)) for k, v in row.get("overrides", {}).items())))
 
 
 def parse_omegas(text: str) -> list[float]:
@@ -74,7 +88,7 @@ def parse_omegas(text: str) -> list[float]:
         raise ValueError("--omega-o is empty: give at least one omega_o")
     bad = [v for v in values if not (math.isfinite(v) and v > 0)]
     if bad:
-        raise ValueError(f"--omega-o {bad[0]:g} is not allowed: every omega_o must be > 0")
+        raise ValueError(f"--omega-o {bad[0]:g} is not allowed: every omega_o must be finite and > 0")
     return values
 
 
@@ -87,7 +101,7 @@ def grid(scenario: str, observers, omegas, seeds, overrides: dict | None = None)
             raise ValueError(f"the sweep's {name} are empty: the grid has no runs")
     for obs in observers:
         parse_name(obs)
-    axes = [[(k, str(v)) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
+    axes = [[(k, _value(v)) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
             for k, vs in sorted((overrides or {}).items())]
     combos = [tuple(c) for c in itertools.product(*axes)]
     for combo in combos:
@@ -167,6 +181,28 @@ def _reachable(address: str, what: str, timeout: float = 5.0):
         raise ValueError(f"cannot reach the {what} at --address {address!r}: {err}") from None
 
 
+def _dask_client(address: str, wait: float = 20.0):
+    """A client of the scheduler at ``address``, or a ValueError naming it. Something that listens there but is
+    no Dask scheduler can stall the handshake past ``Client``'s own timeout (or send garbage that reads as a
+    frame of exabytes), so the connection is made in a daemon thread given ``wait`` seconds."""
+    from dask.distributed import Client
+    _reachable(address, "Dask scheduler")
+    box = {}
+
+    def connect():
+        try:
+            box["client"] = Client(address, timeout=10)
+        except BaseException as err:  # noqa: BLE001 - any failure here means: no usable scheduler
+            box["error"] = err
+    thread = threading.Thread(target=connect, daemon=True)
+    thread.start()
+    thread.join(wait)
+    if "client" not in box:
+        why = box.get("error", f"no answer within {wait:g} s")
+        raise ValueError(f"no Dask scheduler answers at --address {address!r}: {why}")
+    return box["client"]
+
+
 @contextlib.contextmanager
 def _backend(backend: str, address: str | None, n_jobs: int | None):
     """joblib parallel config for ``backend``; dask and ray start a local cluster without an address."""
@@ -185,11 +221,7 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
             raise ValueError("backend 'dask' needs dask.distributed: pip install 'adrc-mj[dask]'") from None
         with contextlib.ExitStack() as stack:
             if address:
-                _reachable(address, "Dask scheduler")
-                try:
-                    client = stack.enter_context(Client(address, timeout=10))
-                except (OSError, TimeoutError) as err:
-                    raise ValueError(f"cannot reach the Dask scheduler at --address {address!r}: {err}") from None
+                client = stack.enter_context(_dask_client(address))
             else:
                 cluster = stack.enter_context(LocalCluster(n_workers=n_jobs or os.cpu_count(), threads_per_worker=1,
                                                            processes=True, host="127.0.0.1",
@@ -241,6 +273,9 @@ def sweep(runs: list[Run], out, backend: str = "local", address: str | None = No
     from tqdm import tqdm
     if not runs:
         raise ValueError("the sweep's grid is empty: no runs")
+    if n_jobs is not None and n_jobs < 1:
+        raise ValueError(f"n_jobs={n_jobs} is not allowed: at least 1 worker")
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     have = {_key_of(r) for r in read_rows(out)}
     todo = [r for r in runs if r.key not in have]
     done = 0

@@ -50,7 +50,7 @@ def test_rows_match_simulate_and_a_rerun_skips_them(tmp_path):
     runs = _grid()
     assert sweep(runs, out, "local", n_jobs=2, progress=False) == {"done": 16, "skipped": 0}
     rows = _by_key(out)
-    r = rows[("reso", 300.0, 1, "3")]
+    r = rows[("reso", 300.0, 1, 3)]
     want = simulate("sim-noisy", "reso", 300.0, {**SHORT, "disturbance.amplitude": "3"}, seed=1).costs
     assert {k: r[k] for k in want} == want
     assert r["status"] == "ok" and r["wall_s"] > 0
@@ -59,7 +59,7 @@ def test_rows_match_simulate_and_a_rerun_skips_them(tmp_path):
 
 
 def test_an_interrupted_file_resumes_with_only_the_cut_run_redone(tmp_path):
-    out = tmp_path / "s.jsonl"
+    out = tmp_path / "new" / "s.jsonl"  # a folder that does not exist yet is made
     runs = _grid()[:6]
     sweep(runs, out, "local", n_jobs=1, progress=False)
     lines = out.read_text().splitlines(keepends=True)
@@ -101,6 +101,24 @@ def test_unreachable_dask_address_and_unknown_backend_are_clear_errors(tmp_path)
         sweep(runs, tmp_path / "s.jsonl", "spark", progress=False)
     with pytest.raises(ValueError, match="grid is empty"):
         sweep([], tmp_path / "s.jsonl", progress=False)
+    with pytest.raises(ValueError, match="n_jobs=0"):
+        sweep(runs, tmp_path / "s.jsonl", n_jobs=0, progress=False)
+
+
+def test_a_listener_that_is_no_dask_scheduler_is_an_error_not_a_hang():
+    import socket
+    import threading
+
+    from adrc_mj.sweep import _dask_client
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    accepted = []
+    threading.Thread(target=lambda: accepted.append(server.accept()), daemon=True).start()  # accept, never reply
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    with pytest.raises(ValueError, match=f"no Dask scheduler answers at --address '{address}'"):
+        _dask_client(address, wait=2.0)
+    server.close()
 
 
 def test_export_csv_and_parquet(tmp_path):
@@ -138,7 +156,7 @@ def test_sweep_cli_and_plot(tmp_path, capsys):
     assert "START:STOP:N" in capsys.readouterr().err
     assert main(["plot-sweep", str(tmp_path / "none.jsonl")]) == 2
     assert "does not exist" in capsys.readouterr().err
-    assert json.loads(out.read_text().splitlines()[0])["overrides"] == {"T": "4"}
+    assert json.loads(out.read_text().splitlines()[0])["overrides"] == {"T": 4}  # numbers stay numbers
 
 
 def test_ray_gives_the_same_numbers(tmp_path):
