@@ -167,6 +167,9 @@ def read_rows(path) -> list[dict]:
                 break
             raise ValueError(f"{path}: line {i + 1} is not a JSON object: {line[:80]!r}") from None
         good += len(line) + 1
+    if lines[-1].strip() and good > len(data):  # a whole last row whose newline was never written
+        with open(path, "ab") as fh:
+            fh.write(b"\n")
     return rows
 
 

@@ -67,6 +67,9 @@ def test_an_interrupted_file_resumes_with_only_the_cut_run_redone(tmp_path):
     assert len(read_rows(out)) == 3
     assert sweep(runs, out, "local", n_jobs=1, progress=False) == {"done": 3, "skipped": 3}
     assert len(read_rows(out)) == 6
+    out.write_text(out.read_text().rstrip("\n"))  # killed between a row and its newline
+    assert sweep(runs, out, "local", n_jobs=1, progress=False) == {"done": 0, "skipped": 6}
+    assert out.read_text().endswith("}\n") and len(read_rows(out)) == 6
     (tmp_path / "bad.jsonl").write_text('{"scenario": 1}\n{"a": 2}\n')
     with pytest.raises(ValueError, match="line 1 is not a sweep row"):
         read_rows(tmp_path / "bad.jsonl")
