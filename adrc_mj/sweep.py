@@ -184,26 +184,30 @@ def _reachable(address: str, what: str, timeout: float = 5.0):
         raise ValueError(f"cannot reach the {what} at --address {address!r}: {err}") from None
 
 
-def _dask_client(address: str, wait: float = 20.0):
-    """A client of the scheduler at ``address``, or a ValueError naming it. Something that listens there but is
-    no Dask scheduler can stall the handshake past ``Client``'s own timeout (or send garbage that reads as a
-    frame of exabytes), so the connection is made in a daemon thread given ``wait`` seconds."""
-    from dask.distributed import Client
-    _reachable(address, "Dask scheduler")
+def _connect(connect, address: str, what: str, wait: float = 20.0):
+    """``connect()`` to the cluster at ``address``, or a ValueError naming it. Something that listens there but is
+    no Dask scheduler or Ray head can stall the handshake past the client's own timeouts (or send garbage that
+    reads as a frame of exabytes), so the connection is made in a daemon thread given ``wait`` seconds."""
+    _reachable(address, what)
     box = {}
 
-    def connect():
+    def run():
         try:
-            box["client"] = Client(address, timeout=10)
-        except BaseException as err:  # noqa: BLE001 - any failure here means: no usable scheduler
+            box["result"] = connect()
+        except BaseException as err:  # noqa: BLE001 - any failure here means: no usable cluster
             box["error"] = err
-    thread = threading.Thread(target=connect, daemon=True)
+    thread = threading.Thread(target=run, daemon=True)
     thread.start()
     thread.join(wait)
-    if "client" not in box:
+    if "result" not in box:
         why = box.get("error", f"no answer within {wait:g} s")
-        raise ValueError(f"no Dask scheduler answers at --address {address!r}: {why}")
-    return box["client"]
+        raise ValueError(f"no {what} answers at --address {address!r}: {why}")
+    return box["result"]
+
+
+def _dask_client(address: str, wait: float = 20.0):
+    from dask.distributed import Client
+    return _connect(lambda: Client(address, timeout=10), address, "Dask scheduler", wait)
 
 
 @contextlib.contextmanager
@@ -237,16 +241,17 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
             import ray
         except ImportError:
             raise ValueError("backend 'ray' needs ray: pip install 'adrc-mj[ray]'") from None
-        if address and address != "auto":
-            _reachable(address, "Ray cluster")
+        options = dict(include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
         # Ray workers put the driver's working directory first on sys.path; started from a source checkout
         # they would import its adrc_mj/ (which lacks models/ and envs/) instead of the installed package.
-        try:
-            with contextlib.chdir(tempfile.gettempdir()):
-                ray.init(address=address or None, num_cpus=None if address else (n_jobs or os.cpu_count()),
-                         include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as err:
-            raise ValueError(f"cannot start or reach Ray at --address {address!r}: {err}") from None
+        with contextlib.chdir(tempfile.gettempdir()):
+            if address and address != "auto":
+                _connect(lambda: ray.init(address=address, **options), address, "Ray cluster")
+            else:
+                try:
+                    ray.init(address=address, num_cpus=None if address else (n_jobs or os.cpu_count()), **options)
+                except (ConnectionError, RuntimeError, ValueError) as err:
+                    raise ValueError(f"cannot start or reach Ray (address {address!r}): {err}") from None
         try:
             yield
         finally:
