@@ -153,7 +153,7 @@ def cmd_plot_sweep(args):
     scenarios = sorted({r["scenario"] for r in rows})
     name = os.path.splitext(os.path.basename(args.file))[0]
     print(sweep_figure(rows, os.path.join(args.out, f"{name}.png"), title=f"sweep {name} ({', '.join(scenarios)}): "
-                       "mean over seeds, band from least to largest; x: unstable or diverged"))
+                       "mean over seeds, band from least to largest; x: unstable or diverged; o: torque saturated"))
 
 
 def _observers(text):

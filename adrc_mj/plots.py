@@ -78,7 +78,7 @@ def mount_figure(results, path, t_from=5.0, marks=(46.9, 75.0), notes=()):
 def sweep_figure(rows, path, title=None):
     """The noise trade-off curves of a sweep: J_u and J_e against omega_o per observer (one curve per set of
     overrides), the mean over seeds with a band from the least to the largest; runs without costs (unstable,
-    diverged) as crosses on the axis."""
+    diverged) as crosses on the axis, where the curve breaks; runs that hit the torque limit ringed."""
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["observer"], tuple(sorted(r.get("overrides", {}).items()))), []).append(r)
@@ -94,6 +94,9 @@ def sweep_figure(rows, path, title=None):
                 line, = ax.plot(omegas, mean, marker=".", lw=1.0, label=label, color=color)
                 color = line.get_color()
                 ax.fill_between(omegas, low, high, alpha=0.2, color=color, lw=0)
+                saturated = [i for i, w in enumerate(omegas)  # mount runs in a limit cycle at the torque limit
+                             if any(r.get("saturated") for r in members if r["omega_o"] == w)]
+                ax.plot(np.array(omegas)[saturated], mean[saturated], "o", mfc="none", ms=8, color=color)
             bad = sorted({r["omega_o"] for r in members if r.get("J_e") is None})
             if bad:
                 ax.plot(bad, np.zeros(len(bad)), "x", color=color or "k", ms=5,
