@@ -2,12 +2,13 @@
 cost and per-run overhead of each backend.
 
     python scripts/bench_sweep.py [--scenario sim-noisy] [--omegas 16] [--jobs 2] [--backends local,dask,ray]
+                                  [--repeat 3]
 
 Serial baseline: ``run_one`` called in one process over the grid. Each backend runs the whole grid and its first
 quarter, each in a fresh process (a cold start, as a user sees it; loky would otherwise reuse warm workers).
-The difference gives the parallel cost per run, hence the start-up, the steady-state efficiency
-``T_serial / (jobs * runs * slope)`` and the per-run overhead ``jobs * slope - T_serial / runs``; the
-speed-up is over the whole cold sweep.
+Speed-up ``T_serial / T_sweep`` and efficiency ``speed-up / jobs`` are over the whole cold sweep; the difference
+of the two sweeps gives the parallel cost per run (``slope``), hence the start-up ``T_sweep - runs * slope`` and
+the per-run overhead ``jobs * slope - T_serial / runs`` (the least robust figure: a few runs' imbalance moves it).
 """
 from __future__ import annotations
 
@@ -48,6 +49,7 @@ def main():
     parser.add_argument("--omegas", type=int, default=16, help="omega_o values per observer (log-spaced)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
     parser.add_argument("--backends", default="local,dask,ray")
+    parser.add_argument("--repeat", type=int, default=3, help="take the least of this many timings of each")
     args = parser.parse_args()
     low, high = (80.0, 600.0) if args.scenario == "mount" else (150.0, 1500.0)  # stable for all six
     observers = [o for o in OBSERVERS if args.scenario != "mount" or o != "am-reso"]
@@ -57,27 +59,28 @@ def main():
     quarter = [args.scenario, observers, omegas[: max(1, len(omegas) // 4)], [0]]
     n_small = len(grid(*quarter))
     run_one(runs[0])  # imports and caches warm, as in a worker after its first run
-    start = time.perf_counter()
-    for r in runs:
-        run_one(r)
-    serial = time.perf_counter() - start
+    serial = []
+    for _ in range(args.repeat):
+        start = time.perf_counter()
+        for r in runs:
+            run_one(r)
+        serial.append(time.perf_counter() - start)
+    serial = min(serial)
     print(f"{args.scenario}: {len(runs)} runs, serial {serial:.2f} s ({1e3 * serial / len(runs):.1f} ms/run), "
           f"{args.jobs} jobs on {os.cpu_count()} cores\n")
-    print("| backend | cold sweep [s] | speed-up | start-up [s] | efficiency | overhead per run [ms] |\n"
+    print("| backend | cold sweep [s] | speed-up | efficiency | start-up [s] | overhead per run [ms] |\n"
           "|---|---|---|---|---|---|")
     for backend in args.backends.split(","):
         try:
-            t_small = timed_sweep(quarter, backend, args.jobs)
-            t_all = timed_sweep(spec, backend, args.jobs)
+            t_small = min(timed_sweep(quarter, backend, args.jobs) for _ in range(args.repeat))
+            t_all = min(timed_sweep(spec, backend, args.jobs) for _ in range(args.repeat))
         except ValueError as err:  # e.g. the backend is not installed
             print(f"| {backend} | {err} | | | | |")
             continue
         slope = (t_all - t_small) / (len(runs) - n_small)  # parallel seconds per run, start-up excluded
-        efficiency = serial / (args.jobs * slope * len(runs))
         overhead = args.jobs * slope - serial / len(runs)
-        print(f"| {backend} | {t_all:.2f} | {serial / t_all:.2f} | {t_all - slope * len(runs):.2f} | "
-              f"{efficiency:.2f} | {1e3 * overhead:.1f} |", flush=True)
-
+        print(f"| {backend} | {t_all:.2f} | {serial / t_all:.2f} | {serial / (args.jobs * t_all):.2f} | "
+              f"{t_all - slope * len(runs):.2f} | {1e3 * overhead:.1f} |", flush=True)
 
 if __name__ == "__main__":
     main()
