@@ -6,12 +6,12 @@ import json
 import os
 import sys
 
+from .expectation import expected_costs
 from .observers import OBSERVERS, parse_name
 from .paper import TABLES, paper_row
-from .expectation import expected_costs
-from .sweep import evaluate
 from .scenarios import SCENARIOS, MountScenario, get_scenario
 from .simulation import simulate
+from .sweep import evaluate, export, grid, parse_omegas, read_rows, sweep
 from .tuning import AtBracketEdge, minimize, tune
 
 TARGET_JE = 0.01  # the paper's common J_e (Tables 1-2)
@@ -122,7 +122,6 @@ def _override_grid(pairs):
 
 def cmd_sweep(args):
     """The grid observers x omega_o x seeds x overrides, appended to --out as each run finishes; resumable."""
-    from .sweep import grid, parse_omegas, sweep
     omegas = [w for text in args.omega_o for w in parse_omegas(text)]
     runs = grid(args.scenario, _observers(args.observer), omegas, _seeds(args.seeds), _override_grid(args.set))
     try:
@@ -134,20 +133,20 @@ def cmd_sweep(args):
     print(f"{args.out}: {counts['done']} runs done, {counts['skipped']} already there, {len(runs)} in the grid")
 
 
+def _sweep_rows(path):
+    if not os.path.exists(path):
+        raise ValueError(f"sweep file {path!r} does not exist")
+    return read_rows(path)
+
+
 def cmd_export(args):
-    from .sweep import export, read_rows
-    if not os.path.exists(args.file):
-        raise ValueError(f"sweep file {args.file!r} does not exist")
-    rows = read_rows(args.file)
+    rows = _sweep_rows(args.file)
     print(f"{export(rows, args.out)}: {len(rows)} rows")
 
 
 def cmd_plot_sweep(args):
     from .plots import sweep_figure
-    from .sweep import read_rows
-    if not os.path.exists(args.file):
-        raise ValueError(f"sweep file {args.file!r} does not exist")
-    rows = read_rows(args.file)
+    rows = _sweep_rows(args.file)
     if not rows:
         raise ValueError(f"sweep file {args.file!r} has no rows")
     scenarios = sorted({r["scenario"] for r in rows})
@@ -169,9 +168,9 @@ def _observers(text):
 def cmd_tune(args):
     overrides = _overrides(args.set)
     linear = not isinstance(get_scenario(args.scenario), MountScenario)
+    seeds = _seeds(args.seeds)
     rows = []
     for obs in _observers(args.observer):
-        seeds = _seeds(args.seeds)
         status = "ok"
         if args.minimize:  # closed-form expectation on the linear scenarios, Monte Carlo seeds on the mount
             try:

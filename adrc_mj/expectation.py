@@ -36,10 +36,9 @@ COSTS = ("J_e", "J_u", "J_f", "J_f_true")
 _ABS = np.array([True, False, True, True])  # g = |x| for J_e, J_f, J_f_true; g = x^2 for J_u
 
 
-def _cost_rows(rows: np.ndarray) -> np.ndarray:
-    """Rows of the signals the costs integrate: e, tau, f_ref - f_hat, f - f_hat."""
-    o = {name: rows[i] for i, name in enumerate(linear.OUTPUTS)}
-    return np.array([o["e"], o["tau"], o["f_ref"] - o["f_hat"], o["f"] - o["f_hat"]])
+def _cost_signals(o: dict) -> list:
+    """The signals the costs integrate, from outputs (or their rows) by name: e, tau, f_ref - f_hat, f - f_hat."""
+    return [o["e"], o["tau"], o["f_ref"] - o["f_hat"], o["f"] - o["f_hat"]]
 
 
 def moments(scn: LinearScenario, obs, covariance: bool = False):
@@ -52,15 +51,14 @@ def moments(scn: LinearScenario, obs, covariance: bool = False):
     loop = linear.closed_loop(scn, obs)
     sched = linear.schedule(scn, loop)
     t, sig = linear.propagate(scn, obs, noise=np.zeros((len(sched.holds), 1)))
-    mu = np.column_stack([sig["e"][:, 0], sig["tau"][:, 0], sig["f_ref"][:, 0] - sig["f_hat"][:, 0],
-                          sig["f"][:, 0] - sig["f_hat"][:, 0]])
+    mu = np.column_stack(_cost_signals({name: x[:, 0] for name, x in sig.items()}))
     ix, N, k_on = loop.index, sched.N, sched.k_on
     # Noise reaches only the plant, the observer and w itself; the reference and disturbance states never depend
     # on them, so the covariance lives on this block and the transitions restricted to it are exact.
     sub = np.r_[ix["q"], ix["qd"], ix["w"], np.arange(loop.M[0].shape[0])[ix["obs"]]]
     iw = 2
     Phi = [F[np.ix_(sub, sub)] for F in linear.step_matrices(loop, scn.dt)]
-    R = np.array([_cost_rows(rows)[:, sub] for rows in loop.rows])  # (mode, 4, n)
+    R = np.array([np.array(_cost_signals(dict(zip(linear.OUTPUTS, rows))))[:, sub] for rows in loop.rows])
     n = len(sub)
     mode = (np.arange(N + 1) >= k_on).astype(int)
     hold = np.zeros(N + 1, dtype=bool)
@@ -68,9 +66,9 @@ def moments(scn: LinearScenario, obs, covariance: bool = False):
     sigma2 = scn.noise.variance
 
     P = np.zeros((N + 1, n, n))
-    starts = sorted(set(range(0, N, linear.CHUNK)) | set(sched.holds.tolist()) | {k_on} - {N})
+    starts = linear.chunk_starts(N, sched.holds.tolist(), k_on)
     Pk = np.zeros((n, n))
-    powers = [_powers(F, linear.CHUNK) for F in Phi]
+    powers = [linear.matrix_powers(F) for F in Phi]
     for a, b in zip(starts, starts[1:] + [N + 1]):
         if hold[a]:
             Pk[iw, :] = Pk[:, iw] = 0.0
@@ -84,14 +82,6 @@ def moments(scn: LinearScenario, obs, covariance: bool = False):
     if not covariance:
         return t, mu, var
     return t, mu, var, dict(P=P, R=Rk, Psi=(Phi, mode, hold, iw))
-
-
-def _powers(F: np.ndarray, K: int) -> np.ndarray:
-    out = np.empty((K + 1,) + F.shape)
-    out[0] = np.eye(F.shape[0])
-    for i in range(1, K + 1):
-        out[i] = F @ out[i - 1]
-    return out
 
 
 def _expected(mu: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

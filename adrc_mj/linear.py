@@ -125,6 +125,20 @@ def step_matrices(loop: ClosedLoop, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return expm(loop.M[0] * dt), expm(loop.M[1] * dt)
 
 
+def matrix_powers(Phi: np.ndarray, K: int = CHUNK) -> np.ndarray:
+    """``Phi^0 .. Phi^K``, shape (K + 1, n, n): the steps inside one chunk."""
+    P = np.empty((K + 1,) + Phi.shape)
+    P[0] = np.eye(Phi.shape[0])
+    for i in range(1, K + 1):
+        P[i] = Phi @ P[i - 1]
+    return P
+
+
+def chunk_starts(N: int, events, k_on: int) -> list[int]:
+    """Where a chunk of constant dynamics starts: every CHUNK samples, at each event and at switch-on."""
+    return sorted(set(range(0, N, CHUNK)) | set(events) | {k_on} - {N})
+
+
 def noise_samples(scn: LinearScenario, sched: Schedule, seeds) -> np.ndarray:
     """The held noise samples of each seed, shape (len(holds), len(seeds)): seed s draws them from
     ``default_rng(s)``, so a run is reproducible from its seed alone."""
@@ -155,16 +169,10 @@ def propagate(scn: LinearScenario, obs: Observer, seeds=(0,), noise: np.ndarray 
     for k, wk in zip(sched.holds, noise):
         resets.setdefault(int(k), []).append((ix["w"], wk))
 
-    powers, out = [], []
-    for Phi, rows in zip(step_matrices(loop, dt), loop.rows):
-        P = np.empty((CHUNK + 1,) + Phi.shape)
-        P[0] = np.eye(Phi.shape[0])
-        for i in range(1, CHUNK + 1):
-            P[i] = Phi @ P[i - 1]
-        powers.append(P)
-        out.append(np.einsum("on,knm->kom", rows, P[:CHUNK]))
+    powers = [matrix_powers(Phi) for Phi in step_matrices(loop, dt)]
+    out = [np.einsum("on,knm->kom", rows, P[:CHUNK]) for rows, P in zip(loop.rows, powers)]
 
-    starts = sorted(set(range(0, N, CHUNK)) | set(resets) | {k_on} - {N})
+    starts = chunk_starts(N, resets, k_on)
     ends = starts[1:] + [N]
     X = np.zeros((loop.M[0].shape[0], S))
     X_start = np.empty((len(starts),) + X.shape)
