@@ -12,7 +12,8 @@ control signal, so that the error dynamics of eq. (2) read ``e'' = f - u``. An o
 * an *architecture*: ``luenberger`` (high-gain, binomial gains, eqs. 4, 7, 9) or ``am`` (Astolfi/Marconi, eq. 10:
   n-1 cascaded blocks of two states with gains ``omega_o kappa_i1`` and ``omega_o^2 kappa_i2``).
 
-Names: ``eso<n>`` / ``am-eso<n>`` for any n >= 2, ``reso`` / ``am-reso`` (n = 5).
+Names: ``eso<n>`` / ``am-eso<n>`` for 2 <= n <= 20, ``reso`` / ``am-reso`` (n = 5). High orders are refused where
+their repeated poles cannot be placed in double precision (see ``POLE_TOLERANCE``).
 
 Departures from the printed paper (each checked in ``tests/test_observers.py``):
 
@@ -33,9 +34,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
+from .validation import check_number
+
 OBSERVERS = ("eso3", "eso5", "reso", "am-eso3", "am-eso5", "am-reso")
 _NAME = re.compile(r"^(?P<am>am-)?(?:(?P<reso>reso)|eso(?P<n>\d+))$")
 RESO_ORDER = 5
+# A pole of multiplicity m moves by about eps^(1/m) of its size when its matrix is rounded to double precision:
+# the realised poles of eso<n> (multiplicity n) and am-eso<n> (2(n-1)) drift from their design as n grows.
+# They must stay within POLE_TOLERANCE (relative) of it: ESO n <= 11 and AM n <= 6 do at every omega_o in
+# 1e-3..1e8, ESO n = 12, 13 and AM n = 7 at some, ESO n >= 14 and AM n >= 8 at none.
+POLE_TOLERANCE = 0.1
+# Far beyond those orders a name is refused before its matrices are built (eso100000 would need 80 GB).
+MAX_ORDER = 20
 
 
 def error_model(n: int, omega_r: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -117,14 +127,41 @@ def _hurwitz_or_raise(M: np.ndarray, what: str) -> np.ndarray:
     return poles
 
 
+def _repeated_pole(kappa: np.ndarray) -> float | None:
+    """``-lam`` if ``kappa`` is :func:`am_kappa`'s closed form with ``N = n`` (all poles at ``-lam omega_o``),
+    else None (the poles of another kappa are known only from the matrix itself)."""
+    lam = kappa[0, 0] / 2
+    if lam > 0 and np.allclose(kappa, am_kappa(kappa.shape[0] + 1, lam), rtol=1e-12, atol=0):
+        return -lam
+    return None
+
+
+def _check_placed(F: np.ndarray, pole: float, what: str) -> None:
+    """ValueError unless every eigenvalue of ``F`` is within POLE_TOLERANCE of the designed repeated ``pole``."""
+    poles = np.linalg.eigvals(F)
+    off = np.abs(poles - pole).max() / abs(pole)
+    if off > POLE_TOLERANCE:
+        raise ValueError(f"{what} cannot be represented in double precision: its {len(poles)} poles, all designed "
+                         f"at {pole:.4g}, come out between {poles.real.min():.4g} and {poles.real.max():.4g} "
+                         f"(up to {100 * off:.0f} % off, allowed {100 * POLE_TOLERANCE:g} %): a pole of "
+                         f"multiplicity {len(poles)} is that sensitive to rounding; use a lower order")
+
+
 def check_am_kappa(kappa, n: int | None = None) -> np.ndarray:
-    """Return kappa as an (n-1, 2) array if the AM chain's error dynamics are Hurwitz, else raise ValueError."""
+    """Return kappa as an (n-1, 2) array if the AM chain's error dynamics are Hurwitz (and, for the closed form
+    of :func:`am_kappa`, have their poles where it puts them), else raise ValueError."""
     kappa = np.asarray(kappa, dtype=float)
     if kappa.ndim != 2 or kappa.shape[1] != 2 or (n is not None and kappa.shape[0] != n - 1):
         want = f"({n - 1}, 2)" if n is not None else "(n-1, 2)"
         raise ValueError(f"kappa must have shape {want}; got shape {kappa.shape}")
+    if not 2 <= kappa.shape[0] + 1 <= MAX_ORDER:
+        raise ValueError(f"kappa with {kappa.shape[0]} rows (order n={kappa.shape[0] + 1}) is not allowed: "
+                         f"2 <= n <= {MAX_ORDER}")
     A, b, _ = error_model(kappa.shape[0] + 1)
     F, _, _ = _am_matrices(A, b, kappa, 1.0)
+    pole = _repeated_pole(kappa)
+    if pole is not None:  # checked first: a drifted repeated pole can look unstable
+        _check_placed(F, pole, f"the AM chain with kappa = am_kappa({kappa.shape[0] + 1}, lam={-pole:g})")
     _hurwitz_or_raise(F, f"AM error dynamics with kappa={kappa.tolist()}")
     return kappa
 
@@ -182,24 +219,25 @@ def parse_name(name: str) -> tuple[bool, bool, int]:
     """``(am, resonant, order)`` of an observer name; ValueError naming the known ones otherwise."""
     match = _NAME.match(name) if isinstance(name, str) else None
     if match is None:
-        raise ValueError(f"unknown observer {name!r}; known: {', '.join(OBSERVERS)} (or [am-]eso<n>, n >= 2)")
+        raise ValueError(f"unknown observer {name!r}; known: {', '.join(OBSERVERS)} (or [am-]eso<n>, 2 <= n <= {MAX_ORDER})")
     resonant = match["reso"] is not None
     n = RESO_ORDER if resonant else int(match["n"])
-    if n < 2:
-        raise ValueError(f"observer order n={n} in {name!r} is not allowed: n >= 2")
+    if not 2 <= n <= MAX_ORDER:
+        raise ValueError(f"observer order n={n} in {name!r} is not allowed: 2 <= n <= {MAX_ORDER} (the poles of "
+                         f"higher orders cannot be placed in double precision)")
     return match["am"] is not None, resonant, n
 
 
 def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa=None) -> Observer:
     """Build an observer by name (``eso3``, ``eso5``, ``reso``, ``am-eso3``, ``am-eso5``, ``am-reso``,
-    or ``[am-]eso<n>`` for any n >= 2). ``omega_r`` is required by the resonant structures; ``kappa``
+    or ``[am-]eso<n>`` for 2 <= n <= 20). ``omega_r`` is required by the resonant structures; ``kappa``
     overrides the AM design parameters (default :func:`paper_kappa`)."""
     am, resonant, n = parse_name(name)
-    if not (isinstance(omega_o, (int, float, np.floating)) and math.isfinite(omega_o) and omega_o > 0):
-        raise ValueError(f"observer bandwidth omega_o={omega_o!r} is not allowed: omega_o > 0")
+    omega_o = check_number("observer bandwidth omega_o", omega_o, 0, strict=True)
     if resonant:
-        if omega_r is None or not (math.isfinite(omega_r) and omega_r > 0):
-            raise ValueError(f"{name} needs a resonant frequency omega_r > 0; got omega_r={omega_r!r}")
+        if omega_r is None:
+            raise ValueError(f"{name} needs a resonant frequency omega_r > 0; got omega_r=None")
+        omega_r = check_number(f"{name}'s resonant frequency omega_r", omega_r, 0, strict=True)
     else:
         omega_r = None
     A, b, c = error_model(n, omega_r)
@@ -216,5 +254,8 @@ def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa
         C = np.eye(n)[:3]
     if C.shape[0] < 3:  # n = 2 estimates no disturbance: f_hat = 0
         C = np.vstack([C, np.zeros((3 - C.shape[0], C.shape[1]))])
+    pole = None if resonant else -1.0 if not am else _repeated_pole(kappa)
+    if pole is not None:  # a design with all poles at one place: are they there?
+        _check_placed(F, pole * omega_o, f"observer {name} at omega_o={omega_o:g}")
     _hurwitz_or_raise(F, f"observer {name} with omega_o={omega_o}, omega_r={omega_r}")
     return Observer(name, n, float(omega_o), F, G, C, omega_r, kappa)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from .controller import Controller
@@ -174,6 +175,8 @@ def _parse(value, current, key):
         raise ValueError(f"override {key}={value!r}: expected true or false")
     if not isinstance(current, (int, float)):
         raise ValueError(f"override {key}: not a numeric parameter")
+    if isinstance(value, bool):  # float(True) is 1.0: a flag given for a number is a mistake, not a 1
+        raise ValueError(f"override {key}={value!r}: expected a number, not a bool")
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -191,6 +194,9 @@ def with_overrides(scenario, overrides: dict | None):
     Values may be strings (from the command line). All keys of one parameter group are replaced together, so
     ``{"T": 1, "t_from": 0}`` is checked as a whole. An unknown key or a bad value raises ValueError naming it.
     """
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ValueError(f"overrides={overrides!r} is not allowed: a dict of dotted keys to values, e.g. "
+                         f"{{'T': 10, 'disturbance.amplitude': 3}}")
     tree: dict = {}
     for key, value in (overrides or {}).items():
         node, branch = scenario, tree
@@ -241,4 +247,7 @@ def get_scenario(name, overrides: dict | None = None):
         if name not in SCENARIOS:
             raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
         name = SCENARIOS[name]
+    elif not isinstance(name, (LinearScenario, MountScenario)):
+        raise ValueError(f"scenario={name!r} is not allowed: a scenario name ({', '.join(SCENARIOS)}) or a "
+                         f"LinearScenario / MountScenario")
     return with_overrides(name, overrides)

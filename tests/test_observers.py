@@ -118,11 +118,11 @@ def test_am_reso_last_block_uses_its_own_z4_estimate():
 
 @pytest.mark.parametrize("bad", ["eso", "eso1", "am-reso3", "luenberger", "", None])
 def test_unknown_observer_names_the_value(bad):
-    with pytest.raises(ValueError, match="unknown observer|n >= 2"):
+    with pytest.raises(ValueError, match="unknown observer|2 <= n"):
         make_observer(bad, 10.0)
 
 
-@pytest.mark.parametrize("omega", [0.0, -5.0, math.nan, math.inf])
+@pytest.mark.parametrize("omega", [0.0, -5.0, math.nan, math.inf, True, "10", None])
 def test_bad_bandwidth_is_rejected(omega):
     with pytest.raises(ValueError, match="omega_o"):
         make_observer("eso3", omega)
@@ -149,3 +149,25 @@ def test_non_hurwitz_kappa_is_rejected_with_its_values():
 def test_discretise_rejects_non_positive_period():
     with pytest.raises(ValueError, match="Ts"):
         make_observer("eso3", 10.0).discretise(0.0)
+
+
+def test_orders_whose_repeated_poles_drift_in_double_precision_are_refused():
+    # eso13's 13-fold pole at -10 comes out between -11 and -9 (eps^(1/13) of rounding): not the observer asked for
+    with pytest.raises(ValueError, match=r"eso13 at omega_o=10 cannot be represented.*designed at -10.*allowed 10 %"):
+        make_observer("eso13", 10.0)
+    with pytest.raises(ValueError, match=r"am_kappa\(8, lam=0.3\) cannot be represented"):
+        make_observer("am-eso8", 10.0)  # its 14-fold pole would otherwise read as "not Hurwitz"
+    with pytest.raises(ValueError, match=r"n=50 in 'eso50' is not allowed: 2 <= n <= 20"):
+        make_observer("eso50", 10.0)  # refused before its matrices are built
+    with pytest.raises(ValueError, match=r"am_kappa\(9, lam=0.3\) cannot be represented"):
+        check_am_kappa(am_kappa(9))
+    for name in ("eso11", "am-eso6"):  # the highest orders that hold their poles at any omega_o
+        poles = make_observer(name, 10.0).poles
+        design = -10.0 * (0.3 if name.startswith("am") else 1.0)
+        assert np.abs(poles - design).max() < 0.1 * abs(design)
+
+
+def test_a_resonant_frequency_must_be_a_positive_number():
+    for bad in (True, "15", 0.0, math.nan):
+        with pytest.raises(ValueError, match="omega_r"):
+            make_observer("reso", 80.0, omega_r=bad)
