@@ -16,15 +16,17 @@ __all__ = ["OBSERVERS", "SCENARIOS", "Result", "am_kappa", "check_am_kappa", "ex
 __version__ = "0.1.0"
 
 from .policy import ADRCPolicy  # noqa: E402
+from .replay import replay_many  # noqa: E402
 
-__all__ += ["ADRCPolicy"]
+__all__ += ["ADRCPolicy", "replay_many"]
 
 
 def _register_envs():
     import gymnasium
 
     if "adrc_mj/TelescopeMount-v0" not in gymnasium.registry:
-        gymnasium.register(id="adrc_mj/TelescopeMount-v0", entry_point="adrc_mj.envs:make_telescope_mount")
+        gymnasium.register(id="adrc_mj/TelescopeMount-v0", entry_point="adrc_mj.envs:make_telescope_mount",
+                           vector_entry_point="adrc_mj.envs:TelescopeMountVectorEnv")
 
 
 _register_envs()

@@ -33,7 +33,25 @@ import numpy as np
 
 from .validation import check
 
-__all__ = ["LuGreParams", "LuGre", "stribeck", "steady_state"]
+__all__ = ["LuGreParams", "LuGre", "lugre_update", "stribeck", "steady_state"]
+
+
+def lugre_update(z, v, h, Fc, dF, inv_vs, s0, s1, s2):
+    """One exact (zero-order-hold) bristle step at held velocity ``v``: returns ``(z+, z'+, F)``.
+
+    Plain floats and :mod:`math` only, so that :mod:`adrc_mj.engine` compiles this very function into the mount's
+    loop: the interpreted :class:`LuGre` and the compiled engine cannot drift apart.
+    """
+    if v == 0.0:
+        zdot = 0.0
+    else:
+        r = v * inv_vs
+        g = Fc + dF * math.exp(-r * r)
+        a = s0 * (v if v > 0.0 else -v) / g
+        z_ss = v / a
+        z = z_ss + (z - z_ss) * math.exp(-a * h)
+        zdot = v - a * z
+    return z, zdot, s0 * z + s1 * zdot + s2 * v
 
 
 @dataclass(frozen=True)
@@ -139,21 +157,9 @@ class LuGre:
 
     def step(self, v: float, h: float) -> float:
         """Advance the bristle state by ``h`` seconds at held velocity ``v``; return F (N m)."""
-        z = self.z
-        if v == 0.0:
-            zdot = 0.0
-        else:
-            r = v * self._inv_vs
-            g = self._Fc + self._dF * math.exp(-r * r)
-            a = self._s0 * (v if v > 0.0 else -v) / g
-            z_ss = v / a
-            z = z_ss + (z - z_ss) * math.exp(-a * h)
-            zdot = v - a * z
-        F = self._s0 * z + self._s1 * zdot + self._s2 * v
-        self.z = z
-        self.zdot = zdot
-        self.F = F
-        return F
+        self.z, self.zdot, self.F = lugre_update(self.z, v, h, self._Fc, self._dF, self._inv_vs, self._s0,
+                                                 self._s1, self._s2)
+        return self.F
 
     def step_euler(self, v: float, h: float) -> float:
         """Explicit-Euler bristle update, for comparison only (unstable once s0 |v| h / g(v) > 2)."""

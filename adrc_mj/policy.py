@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from .controller import Controller
-from .friction import LuGre, LuGreParams
+from .friction import LuGreParams
 from .mount import TORQUE_LIMIT
 from .observers import make_observer
 
@@ -26,79 +26,130 @@ VERTICAL_AXIS_FRICTION = LuGreParams()  # the estimated vertical-axis LuGre mode
 
 
 class ADRCPolicy:
-    """ADR controller of eq. (3) with any of the observers, sampled at ``Ts``.
+    """ADR controller of eq. (3) with any of the observers, sampled at ``Ts``; one controller or a batch.
 
     ``friction`` is the controller's LuGre model for ``h_m_hat`` (None: ``h_m_hat = 0``), scaled by
     ``friction_scale`` to model an identification mismatch (e.g. 0.8 or 1.2). Defaults match the
     ``adrc_mj/TelescopeMount-v0`` env: J_hat = 30, omega_r = 46.9, Ts = 1 ms, the estimated vertical-axis LuGre
-    model, actions normalised by ``torque_limit`` = 50 N m.
+    model, actions normalised by ``torque_limit`` = 50 N m. ``n`` controllers of the same kind act on a batch of
+    observations (the native vector env); :meth:`stack` joins different ones.
 
     As a gymnasium policy, ``action = policy(observation)`` reads the env's observation ``[encoder reading,
-    q_d, q_d', q_d'', last applied torque, ...]``: it first feeds the observer the torque applied over the
-    previous step, then returns the new command as a fraction of ``torque_limit``. A command beyond +-1 is
-    saturated by the env's actuator, which counts it (``info["saturated"]``) and observes the applied torque.
+    q_d, q_d', q_d'', last applied torque, ...]`` (shape (5,), or (n, 5) for a batch): it first feeds each
+    observer the torque applied over the previous step, then returns the new command as a fraction of
+    ``torque_limit``. A command beyond +-1 is saturated by the env's actuator, which counts it
+    (``info["saturated"]``) and observes the applied torque. The arithmetic is :mod:`adrc_mj.engine`'s, compiled:
+    the same code that runs the replay.
     """
 
     def __init__(self, observer: str = "reso", omega_o: float = 80.0, *, omega_r: float = 46.9, Ts: float = 1e-3,
                  controller: Controller | None = None, friction: LuGreParams | None = VERTICAL_AXIS_FRICTION,
-                 friction_scale: float = 1.0, kappa=None, torque_limit: float = TORQUE_LIMIT):
+                 friction_scale: float = 1.0, kappa=None, torque_limit: float = TORQUE_LIMIT, n: int = 1):
         self.controller = controller if controller is not None else Controller(J_hat=30.0, t_on=0.0)
         if not (math.isfinite(torque_limit) and torque_limit > 0):
             raise ValueError(f"torque_limit={torque_limit!r} is not allowed: a finite number > 0 (N m)")
-        self.torque_limit = float(torque_limit)
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+            raise ValueError(f"n={n!r} is not allowed: the number of controllers, an integer >= 1")
         self.observer = make_observer(observer, omega_o, omega_r=omega_r, kappa=kappa)
         disc = self.observer.discretise(Ts)
-        self.Ts = Ts
-        m = self.observer.size
         step = np.hstack([disc.Ad, disc.Bd])  # x+ = [Ad Bd] [x, y, u]
-        self._M = np.vstack([step, disc.C @ step])  # ... and the next estimate C x+, in one product
-        self._m = m
-        self._friction = None if friction is None else LuGre(friction.scaled(friction_scale))
+        om = np.vstack([step, disc.C @ step])  # ... and the next estimate C x+, in one product
+        model = None if friction is None else friction.scaled(friction_scale)
+        from .engine import ControllerRows
+
+        row = ControllerRows.row(self.controller, Ts, model)
+        self._set(ControllerRows(np.tile(row, (n, 1)), [om] * n), np.full(n, float(torque_limit)), Ts)
+
+    def _set(self, rows, torque_limits, Ts) -> None:
+        from . import engine
+
+        self._e = engine
+        self.rows, self.Ts, self._limits = rows, Ts, torque_limits
+        self.torque_limit = float(torque_limits[0])
+        self.n = len(rows.C)
         self.reset()
+
+    @classmethod
+    def stack(cls, policies) -> "ADRCPolicy":
+        """One batch of the given controllers (each at its initial state), in order; they share ``Ts``."""
+        policies = list(policies)
+        Ts = {p.Ts for p in policies}
+        if len(Ts) != 1:
+            raise ValueError(f"stacked controllers share the sample period; got Ts = {sorted(Ts)}")
+        from .engine import ControllerRows
+
+        out = cls.__new__(cls)
+        out.controller, out.observer = policies[0].controller, policies[0].observer
+        out._set(ControllerRows.concat([p.rows for p in policies]), np.concatenate([p._limits for p in policies]),
+                 Ts.pop())
+        return out
+
+    def _col(self, name: str) -> np.ndarray:
+        return self.rows.C[:, getattr(self._e, "C_" + name)]
+
+    def _scalar(name):  # noqa: N805 - the estimates of the first (or only) controller
+        return property(lambda self: float(self._col(name)[0]), doc=f"Controller 0's {name}.")
+
+    e_hat, e_dot_hat, f_hat, h_m_hat = _scalar("E_HAT"), _scalar("ED_HAT"), _scalar("F_HAT"), _scalar("H_HAT")
+    del _scalar
+
+    @property
+    def k(self) -> int:
+        return int(self._col("K")[0])
 
     @property
     def x(self) -> np.ndarray:
-        """The observer state."""
-        return self._z[: self._m].copy()
+        """The observer state (of the first controller)."""
+        return self.rows.X[0, : self.observer.size].copy()
 
-    def reset(self) -> None:
-        self._z = np.zeros(self._m + 2)
-        self.k = 0
-        self.e_hat = self.e_dot_hat = self.f_hat = self.h_m_hat = 0.0
-        self._y = None
-        if self._friction is not None:
-            self._friction.reset()
+    def reset(self, ids=None) -> None:
+        """Back to the initial state: all controllers, or those in ``ids`` (the vector env's autoreset)."""
+        self.rows.reset(ids)
+        if ids is None:
+            self._pending = np.zeros(self.n, dtype=np.bool_)
+        else:
+            self._pending[ids] = False
 
     def __call__(self, observation) -> np.ndarray:
-        """The action for an ``adrc_mj/TelescopeMount-v0`` observation (see the class docstring)."""
-        q_meas, q_d, dq_d, _, tau_applied = np.asarray(observation, dtype=np.float64)[:5].tolist()
-        if self._y is not None:
-            self.update(tau_applied)
-        tau = self.torque(q_meas, q_d, dq_d)
-        return np.array([tau / self.torque_limit])
+        """The action for an ``adrc_mj/TelescopeMount-v0`` observation, or a batch (see the class docstring)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs = obs.reshape(-1, obs.shape[-1]) if obs.ndim else obs
+        if obs.ndim != 2 or obs.shape[0] != self.n or obs.shape[1] < 5:
+            raise ValueError(f"observation of shape {np.shape(observation)} is not allowed: ({self.n} x) >= 5 "
+                             f"entries [encoder reading, q_d, q_d', q_d'', last applied torque, ...]")
+        if not np.isfinite(obs[:, :5]).all():
+            raise ValueError(f"observation {observation!r} is not allowed: it must be finite")
+        tau = self._e.policy_step(self.rows, obs, self._pending)
+        self._check()
+        self._pending[:] = True
+        action = (tau / self._limits)[:, None]
+        return action[0] if single else action
+
+    def _check(self) -> None:
+        f_hat = self._col("F_HAT")
+        bad = np.flatnonzero(~np.isfinite(f_hat) | (self._col("STATUS") != 0))
+        if len(bad):
+            i = int(bad[0])
+            t = self._col("K")[i] * self.Ts
+            raise FloatingPointError(f"observer {self.observer.name} diverged (f_hat={f_hat[i]}) at t={t:.4g} s"
+                                     + (f" in controller {i}" if self.n > 1 else ""))
 
     def update(self, tau_applied: float) -> None:
         """Feed the observer the torque actually applied over the period that :meth:`torque` opened."""
-        if self._y is None:
+        if not self._pending[0]:
             raise RuntimeError("update() before torque(): no measurement to correct the observer with")
-        m, z = self._m, self._z
-        z[m] = self._y
-        z[m + 1] = (tau_applied - self.h_m_hat) / self.controller.J_hat
-        out = self._M @ z
-        z[:m] = out[:m]
-        self.e_hat, self.e_dot_hat, self.f_hat = out[m:].tolist()
-        self._y = None
-        self.k += 1
+        self._e.policy_update(self.rows, 0, float(tau_applied))
+        self._pending[0] = False
 
     def torque(self, q_meas: float, q_d: float, dq_d: float) -> float:
         """The torque command for the period starting at ``t = k Ts`` from the encoder reading."""
-        if self._y is not None:
+        if self._pending[0]:
             raise RuntimeError("torque() twice without update(): feed the applied torque first")
-        t = self.k * self.Ts
-        y = q_d - q_meas
-        if self._friction is not None:
-            self.h_m_hat = self._friction.step(dq_d - self.e_dot_hat, self.Ts)
-        if not math.isfinite(self.f_hat):
-            raise FloatingPointError(f"observer {self.observer.name} diverged (f_hat={self.f_hat}) at t={t:.4g} s")
-        self._y = y
-        return self.controller.torque(t, y, self.e_dot_hat, self.f_hat, self.h_m_hat)
+        if self.n != 1:
+            raise ValueError(f"torque() is for one controller; this batch has {self.n}: call the policy")
+        tau = float(self._e.policy_step(self.rows, np.array([[q_meas, q_d, dq_d, 0.0, 0.0]]),
+                                        np.zeros(1, dtype=np.bool_))[0])
+        self._check()
+        self._pending[0] = True
+        return tau

@@ -1,30 +1,63 @@
-"""The paper's experiment replayed on the MuJoCo mount: :class:`ADRCPolicy` driving the gymnasium env.
+"""The paper's experiment replayed on the MuJoCo mount: each simulation's :class:`ADRCPolicy` in closed loop on
+:class:`adrc_mj.engine.MountEngine`, N replays in one compiled batch.
 
-Each control period: the policy reads the observation (encoder, reference, last applied torque), feeds its
-observer the applied torque and returns the new command; the env holds it over the physics substeps (LuGre
-friction through ``qfrc_applied``, disturbance, current loop, saturation) and reads the encoder. The table, the
-figure and ``scripts/compare_observers.py`` all run this one loop, so their numbers cannot drift apart.
+Each control period: the controller reads the encoder, runs eq. (3) from its observer's estimates, the engine holds
+the torque over the physics substeps (LuGre friction through ``qfrc_applied``, disturbance, current loop,
+saturation), reads the encoder, and the observer is fed the torque actually applied. ``adrc-mj table 3``, the
+sweeps, :func:`adrc_mj.simulate` and the gymnasium envs all run this engine, so their numbers cannot drift apart.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, field
+
 import numpy as np
 
-from .envs import TelescopeMountEnv
+from .mount import TORQUE_LIMIT
+from .observers import Unstable, parse_name
 from .policy import ADRCPolicy
-from .scenarios import MountScenario
+from .scenarios import MountScenario, get_scenario, with_overrides
 
-SIGNALS = ("q", "q_meas", "q_d", "e", "tau", "tau_cmd", "f_hat", "e_dot_hat", "h_m_hat", "tau_friction",
-           "tau_disturbance")
 COSTS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
+STATUSES = ("ok", "saturated", "diverged", "unstable", "failed")
+#: the largest replay request (simulation-periods, 1 ms each by default) run without ``allow_large=True``:
+#: about an hour on two cores here
+MAX_PERIODS = 1e9
+#: the largest trace memory (bytes) kept without ``allow_large=True``
+MAX_TRACE_BYTES = 4 * 2**30
 
 
 class Diverged(FloatingPointError):
     """The closed loop lost the reference: |e| passed the scenario's divergence limit."""
 
-    def __init__(self, observer, omega_o, t, error, limit):
-        super().__init__(f"mount replay with {observer} at omega_o={omega_o:g} diverged at t={t:.3f} s "
-                         f"(|e| = {error:.3g} rad > {limit:.3g} rad)")
-        self.t, self.error = t, error
+    def __init__(self, observer, omega_o, t, message):
+        super().__init__(f"mount replay with {observer} at omega_o={omega_o:g} {message}")
+        self.t = t
+
+
+@dataclass
+class ReplayResult:
+    """One replay: its run, ``status`` (one of :data:`STATUSES`), Table 3's ``costs`` (None unless the run
+    finished: status ok or saturated), ``error`` (why it did not), and with ``record`` the time ``t`` (end of each
+    control period) and the ``signals`` of :data:`adrc_mj.engine.SIGNALS`."""
+
+    run: dict
+    status: str
+    costs: dict | None = None
+    error: str | None = None
+    t: np.ndarray | None = field(default=None, repr=False)
+    signals: dict | None = field(default=None, repr=False)
+
+
+def replay_scenario(scenario="mount", overrides: dict | None = None) -> MountScenario:
+    """The mount scenario with ``overrides``, its torque limit made finite (:data:`TORQUE_LIMIT` where the
+    scenario has none): the policy's actions are fractions of it."""
+    scn = get_scenario(scenario, overrides)
+    if not isinstance(scn, MountScenario):
+        raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
+    if math.isinf(scn.mount.torque_limit):
+        scn = with_overrides(scn, {"mount.torque_limit": TORQUE_LIMIT})
+    return scn
 
 
 def make_policy(scn: MountScenario, observer: str, omega_o: float, torque_limit: float) -> ADRCPolicy:
@@ -34,29 +67,112 @@ def make_policy(scn: MountScenario, observer: str, omega_o: float, torque_limit:
                       friction_scale=scn.friction_scale, torque_limit=torque_limit)
 
 
-def steps(env: TelescopeMountEnv, policy: ADRCPolicy, observer: str, omega_o: float, seed: int = 0):
-    """The replay loop: reset with ``seed``, then yield ``(action, obs, info)`` for each control period until the
-    scenario's end; raises :class:`Diverged` if the env terminates."""
-    obs, _ = env.reset(seed=seed)
-    while True:
-        action = policy(obs)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated:
-            raise Diverged(observer, omega_o, info["t"], abs(info["e"]), env.scenario.divergence_limit)
-        yield action, obs, info
-        if truncated:
-            return
+def noise_seed(seed: int) -> int:
+    """The encoder-noise seed of a replay with ``seed``: what the gymnasium env's ``reset(seed=seed)`` draws,
+    so that a replay and an env episode with the same seed see the same noise."""
+    return int(np.random.default_rng(seed).integers(2**63))
 
 
-def run(scn: MountScenario, observer: str, omega_o: float, seed: int = 0, env: TelescopeMountEnv | None = None):
-    """Replay ``scn`` with one observer. Returns ``t`` (end of each period), the signals of :data:`SIGNALS` and
-    the env's final Table 3 costs; raises :class:`Diverged` if the env terminates."""
-    env = env if env is not None else TelescopeMountEnv(scn)
-    policy = make_policy(env.scenario, observer, omega_o, env.torque_limit)
-    rows = []
-    for action, obs, info in steps(env, policy, observer, omega_o, seed):
-        rows.append((info["q"], obs[0], obs[1], info["e"], info["tau_applied"], action[0] * env.torque_limit,
-                     policy.f_hat, policy.e_dot_hat, policy.h_m_hat, info["tau_friction"], info["tau_disturbance"]))
-    out = np.array(rows)
-    t = np.arange(1, len(rows) + 1) * env.mount.Ts
-    return t, {name: out[:, i] for i, name in enumerate(SIGNALS)}, {k: info[k] for k in COSTS}
+def _check_run(run, k: int) -> dict:
+    if not isinstance(run, dict):
+        raise ValueError(f"runs[{k}] = {run!r} is not allowed: a dict with keys observer, omega_o and optional "
+                         f"overrides, seed")
+    unknown = set(run) - {"observer", "omega_o", "overrides", "seed"}
+    if unknown or "observer" not in run or "omega_o" not in run:
+        raise ValueError(f"runs[{k}] = {run!r}: keys observer and omega_o are required, overrides and seed "
+                         f"optional" + (f"; unknown {sorted(unknown)}" if unknown else ""))
+    parse_name(run["observer"])
+    w, seed = run["omega_o"], run.get("seed", 0)
+    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not (
+            math.isfinite(w) and w > 0):
+        raise ValueError(f"runs[{k}]: omega_o={w!r} is not allowed: a finite number > 0 (rad/s)")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"runs[{k}]: seed={seed!r} is not allowed: an integer >= 0")
+    overrides = run.get("overrides") or {}
+    if not isinstance(overrides, dict):
+        raise ValueError(f"runs[{k}]: overrides={overrides!r} is not allowed: a dict of dotted keys")
+    return {"observer": run["observer"], "omega_o": float(w), "overrides": dict(overrides), "seed": int(seed)}
+
+
+def replay_many(runs, nthread: int | None = None, record: bool = False, scenario="mount", progress=None,
+                allow_large: bool = False) -> list[ReplayResult]:
+    """Replay every run of ``runs`` (dicts with ``observer``, ``omega_o``, optional ``overrides``, the mount's
+    dotted keys, and ``seed``) as one compiled batch on ``nthread`` threads (None: one per core); the results come
+    in the same order. Each simulation gets bit for bit what it gets alone.
+
+    A run whose observer is unstable has status ``unstable``; one that loses the reference, ``diverged``; one that
+    MuJoCo reset, ``failed``: their ``costs`` are None. ``progress(n)`` is called with the control periods done.
+    Requests beyond :data:`MAX_PERIODS` or :data:`MAX_TRACE_BYTES` are refused unless ``allow_large``.
+    """
+    from . import engine
+
+    if isinstance(runs, dict):
+        raise ValueError("runs must be a list of dicts, got one dict: wrap it in a list")
+    runs = [_check_run(r, k) for k, r in enumerate(runs)]
+    results: list[ReplayResult | None] = [None] * len(runs)
+    groups: dict = {}  # one batch per (Ts, periods): the engine steps its simulations in lockstep
+    for k, run in enumerate(runs):
+        scn = replay_scenario(scenario, run["overrides"])
+        try:
+            policy = make_policy(scn, run["observer"], run["omega_o"], scn.mount.torque_limit)
+        except Unstable as err:
+            results[k] = ReplayResult(run, "unstable", error=str(err))
+            continue
+        periods = int(round(scn.T / scn.mount.Ts))
+        groups.setdefault((scn.mount.Ts, periods), []).append((k, scn, policy))
+    _check_size(groups, record, allow_large)
+    engine.set_threads(nthread)
+    for (Ts, periods), members in groups.items():
+        eng = engine.MountEngine([scn for _, scn, _ in members], record=periods if record else 0)
+        eng.reset(seeds=[noise_seed(runs[k]["seed"]) for k, _, _ in members])
+        eng.run(ADRCPolicy.stack([p for _, _, p in members]).rows, periods, progress)
+        t = np.arange(1, periods + 1) * Ts
+        for i, (k, _, _) in enumerate(members):
+            results[k] = _result(eng, i, runs[k], t if record else None)
+    return results
+
+
+def _check_size(groups: dict, record: bool, allow_large: bool) -> None:
+    from .engine import SIGNALS
+
+    total = sum(len(m) * periods for (_, periods), m in groups.items())
+    trace = sum(len(m) * periods * len(SIGNALS) * 8 for (_, periods), m in groups.items()) if record else 0
+    if allow_large:
+        return
+    if total > MAX_PERIODS:
+        raise ValueError(f"the replay request needs {total:.3g} simulation-periods (T / Ts summed over the runs); "
+                         f"the limit is {MAX_PERIODS:.3g}, about an hour here: shorten T, fewer runs, or "
+                         f"allow_large=True")
+    if trace > MAX_TRACE_BYTES:
+        raise ValueError(f"the recorded traces would take {trace / 2**30:.1f} GiB; the limit is "
+                         f"{MAX_TRACE_BYTES / 2**30:.0f} GiB: record=False, shorten T, or allow_large=True")
+
+
+def _result(eng, i: int, run: dict, t) -> ReplayResult:
+    from .engine import DIVERGED, FAILED, S_STATUS
+
+    status = int(eng.S[i, S_STATUS])
+    signals = eng.trace(i) if t is not None else None
+    tt = t[: len(signals["q"])] if t is not None else None
+    if status in (DIVERGED, FAILED):
+        return ReplayResult(run, "diverged" if status == DIVERGED else "failed", error=eng.failure(i), t=tt,
+                            signals=signals)
+    costs = {k: float(v[i]) for k, v in eng.costs().items()}
+    return ReplayResult(run, "saturated" if costs["saturated"] > 0 else "ok", costs, t=tt, signals=signals)
+
+
+def run(scn: MountScenario, observer: str, omega_o: float, seed: int = 0):
+    """One replay of ``scn`` with its trace: ``t`` (end of each period), the signals and Table 3's costs; raises
+    :class:`Diverged` if the loop loses the reference and :class:`adrc_mj.engine.SimulationFailed` if MuJoCo
+    reset it."""
+    from .engine import SimulationFailed
+
+    (res,) = replay_many([{"observer": observer, "omega_o": omega_o, "seed": seed}], record=True, scenario=scn,
+                         nthread=1)
+    if res.status == "unstable":
+        raise Unstable(res.error)
+    if res.status == "diverged":
+        raise Diverged(observer, omega_o, res.t[-1] if len(res.t) else 0.0, res.error)
+    if res.status == "failed":
+        raise SimulationFailed(f"mount replay with {observer} at omega_o={omega_o:g}: {res.error}")
+    return res.t, res.signals, res.costs

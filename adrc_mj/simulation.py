@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import linear, metrics
-from .observers import make_observer, parse_name
+from .observers import Unstable, make_observer, parse_name
 from .paper import paper_omega
 from .scenarios import MountScenario, get_scenario
 
@@ -39,6 +39,23 @@ class Result:
         return row
 
 
+def _replays(scn, observer, omega_o, seeds):
+    """Several seeds of one mount replay, as one batch; the first run that did not finish raises."""
+    from . import replay
+    from .engine import SimulationFailed
+
+    results = replay.replay_many([{"observer": observer, "omega_o": omega_o, "seed": s} for s in seeds],
+                                 record=True, scenario=scn)
+    for res in results:
+        if res.status == "unstable":
+            raise Unstable(res.error)
+        if res.status == "diverged":
+            raise replay.Diverged(observer, omega_o, res.t[-1] if len(res.t) else 0.0, res.error)
+        if res.status == "failed":
+            raise SimulationFailed(f"mount replay with {observer} at omega_o={omega_o:g}: {res.error}")
+    return [(r.t, r.signals, r.costs) for r in results]
+
+
 def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = None, overrides: dict | None = None,
              seed: int = 0, seeds=None) -> Result:
     """Run ``observer`` at bandwidth ``omega_o`` (default: the paper's value for this scenario) in ``scenario``.
@@ -54,9 +71,7 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
         raise ValueError("seeds is empty: give at least one seed")
     if isinstance(scn, MountScenario):
         from . import replay
-        from .envs import TelescopeMountEnv
-        env = TelescopeMountEnv(scn)  # one env for all seeds: reset(seed) makes each run independent
-        runs = [replay.run(scn, observer, omega_o, s, env=env) for s in seeds]
+        runs = _replays(scn, observer, omega_o, seeds)
         t = runs[0][0]
         sig = {k: np.column_stack([r[1][k] for r in runs]) for k in runs[0][1]}
         c = {k: np.array([r[2][k] for r in runs]) for k in replay.COSTS}

@@ -1,7 +1,7 @@
 """Off-screen video of the mount tracking the paper's reference: ``mujoco.Renderer`` frames, H.264 MP4.
 
-The closed loop is the experiment replay (:func:`adrc_mj.replay.run`): :class:`~adrc_mj.ADRCPolicy` from
-:func:`adrc_mj.replay.make_policy` driving :class:`~adrc_mj.envs.TelescopeMountEnv`, one env step per 1 ms
+The closed loop is the experiment replay's (:mod:`adrc_mj.replay`): :class:`~adrc_mj.ADRCPolicy` from
+:func:`adrc_mj.replay.make_policy` on :class:`adrc_mj.engine.MountEngine`, one step per 1 ms
 control period. A frame is rendered every ``1 / fps`` s of *simulated* time (frame ``i`` shows the state after
 step ``round(i / (fps Ts))``), so the video plays in real time.
 
@@ -230,25 +230,23 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
     """Run the replay loop and yield ``(t, frame)`` every ``1 / fps`` s of simulated time, ``round(seconds *
     fps)`` frames, the first at t = 0 (after reset). ``frame``: ``(height, width, 3)`` uint8 RGB. Arguments as
     :func:`render_video`; ``stats`` (a dict), if given, receives the running timings."""
-    from .envs import TelescopeMountEnv
-    from .replay import make_policy, steps
-    from .scenarios import get_scenario, with_overrides
+    from .engine import S_E, MountEngine
+    from .replay import Diverged, make_policy, noise_seed, replay_scenario
 
     omega_o, seconds, fps, (width, height), exaggerate = _check_args(observer, omega_o, seconds, fps, size, camera,
                                                                      exaggerate, quality)
     n_frames = int(round(seconds * fps))
-    scn = get_scenario("mount", overrides or {})
-    env = TelescopeMountEnv(scn)
-    Ts = env.mount.Ts
+    scn = replay_scenario("mount", overrides)
+    Ts = scn.mount.Ts
     steps_at = [int(round(i / (fps * Ts))) for i in range(n_frames)]
-    if steps_at[-1] * Ts > env.scenario.T + 1e-9:  # a video longer than the scenario: run it longer
-        env = TelescopeMountEnv(with_overrides(scn, {"T": steps_at[-1] * Ts}))
-    policy = make_policy(env.scenario, observer, omega_o, env.torque_limit)
-    loop = steps(env, policy, observer, omega_o, seed)
+    eng = MountEngine([scn])
+    eng.reset(seeds=[noise_seed(seed)])
+    ctrl = make_policy(scn, observer, omega_o, scn.mount.torque_limit).rows
+    data = eng.datas[0]
 
     views = ("fixed", "track") if camera == "both" else (camera,)
     vw = width // len(views)
-    model = _view_model(env.model, quality, vw, height)
+    model = _view_model(eng.models[0], quality, vw, height)
     view = mujoco.MjData(model)
     az = [model.jnt_qposadr[model.joint(n).id] for n in AZIMUTH_JOINTS]
     renderer = make_renderer(model, vw, height)
@@ -262,20 +260,22 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
     try:
         for target in steps_at:
             t0 = time.perf_counter()
-            while k < target:
-                e = next(loop)[2]["e"]
-                k += 1
+            eng.run(ctrl, target - k)  # the replay's own loop, a frame's worth of control periods at a time
+            k = target
+            if eng.failure(0) is not None:
+                raise Diverged(observer, omega_o, k * Ts, eng.failure(0))
+            e = float(eng.S[0, S_E])
             t1 = time.perf_counter()
-            view.qpos[:] = env.data.qpos
+            view.qpos[:] = data.qpos
             for a in az:
-                view.qpos[a] = model.qpos0[a] + exaggerate * (env.data.qpos[a] - model.qpos0[a])
+                view.qpos[a] = model.qpos0[a] + exaggerate * (data.qpos[a] - model.qpos0[a])
             mujoco.mj_forward(model, view)
             for i, cam in enumerate(views):
                 renderer.update_scene(view, camera=cam)
                 frame[:, i * vw:(i + 1) * vw] = renderer.render()
             t2 = time.perf_counter()
             t = k * Ts
-            img = draw(frame.copy(), t, env.mount.q, e) if draw is not None else frame.copy()
+            img = draw(frame.copy(), t, float(data.qpos[az[0]]), e) if draw is not None else frame.copy()
             t3 = time.perf_counter()
             st["frames"] += 1
             st["sim_s"] += t1 - t0
@@ -284,7 +284,6 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
             yield t, img
     finally:
         renderer.close()
-        env.close()
 
 
 def render_video(out, observer: str = "reso", omega_o: float | None = None, seconds: float = 10.0, fps: int = 30,

@@ -1,7 +1,8 @@
 """Gymnasium environments of adrc-mj, installed as ``adrc_mj.envs`` (``import adrc_mj`` registers them)."""
 from .telescope_mount import TORQUE_LIMIT, TelescopeMountEnv
+from .telescope_mount_vector import TelescopeMountVectorEnv
 
-__all__ = ["TORQUE_LIMIT", "TelescopeMountEnv", "make_telescope_mount"]
+__all__ = ["TORQUE_LIMIT", "TelescopeMountEnv", "TelescopeMountVectorEnv", "make_telescope_mount"]
 
 
 def make_telescope_mount(**kwargs) -> TelescopeMountEnv:

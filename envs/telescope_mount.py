@@ -8,9 +8,8 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 
 from adrc_mj.metrics import ARCSEC
-from adrc_mj.mount import TORQUE_LIMIT, Mount, model_path
+from adrc_mj.mount import TORQUE_LIMIT, model_path
 from adrc_mj.scenarios import MountScenario, get_scenario, with_overrides
-
 
 
 def _overrides(kwargs: dict) -> dict:
@@ -23,8 +22,9 @@ class TelescopeMountEnv(MujocoEnv):
 
     One step is one control period (``mount.Ts``, 1 ms by default): the commanded torque is held while the physics
     substeps run with LuGre friction injected through ``qfrc_applied``, the 46.9 rad/s disturbance, the optional
-    current-loop lag and the torque limit; then the encoder is read. This is exactly the loop of the experiment
-    replay (``adrc-mj table 3``), which runs through this class.
+    current-loop lag and the torque limit; then the encoder is read. The physics, sensors and costs are
+    :class:`adrc_mj.engine.MountEngine`'s, the engine of the experiment replay (``adrc-mj table 3``), on this env's
+    own ``MjData``.
 
     **Action** ``Box(-1, 1, (1,))``: the azimuth torque command as a fraction of ``torque_limit`` (commands beyond
     are saturated by the actuator, and the applied torque is observed). With ``both_axes=True`` a second entry
@@ -37,7 +37,8 @@ class TelescopeMountEnv(MujocoEnv):
     **Reward**: minus the true tracking error in arcsec at the end of the step, ``-|q_d - q| * 206265``.
 
     **Episode end**: truncated when ``t`` reaches the scenario's ``T``; terminated if ``|e|`` exceeds the
-    divergence limit (10x the reference amplitude), with ``info["diverged"] = True``.
+    divergence limit (10x the reference amplitude), with ``info["diverged"] = True``, or if MuJoCo warned and reset
+    the simulation, with ``info["failure"]`` saying why (and a ``RuntimeWarning``).
 
     **info**: ``t``, ``e`` (true error, rad), ``q`` (true motor angle), ``q_load`` (true tube azimuth, past the
     flexible joint), ``tau_applied``, ``tau_friction``,
@@ -85,62 +86,61 @@ class TelescopeMountEnv(MujocoEnv):
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         if camera_name not in cameras:
             raise ValueError(f"camera_name={camera_name!r} is not allowed: one of {cameras}")
+        from adrc_mj import engine
+
+        self._e = engine
         self._make_mount(scn)
-        self.frame_skip = self.mount.n_substeps
+        self.frame_skip = self.engine.n_substeps
         self.metadata["render_fps"] = int(round(1.0 / self.dt))
 
     def _make_mount(self, scn: MountScenario):
-        self.mount = Mount(scn.mount, model=self.model, data=self.data)
-        self._limit = scn.divergence_limit
-        self._steps = int(round(scn.T / self.mount.Ts))
+        from adrc_mj.engine import MountEngine
+
+        self.engine = MountEngine([scn], model=self.model, datas=[self.data])
+        self._steps = int(round(scn.T / scn.mount.Ts))
+        self._cmd, self._cmd_el = np.zeros(1), np.full(1, np.nan)
 
     def reset_model(self):
-        self.mount.reset(seed=int(self.np_random.integers(2**63)))
-        self._k = 0
-        self._sum_e = self._sum_u = 0.0
-        self._n_cost = self._n_sat = 0
+        self.engine.reset(seeds=[int(self.np_random.integers(2**63))])
         return self._get_obs()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options={options!r} is not allowed: a dict of dotted override keys")
         scn = with_overrides(self._base, options) if options else self._base
         if scn.mount.Ts != self._base.mount.Ts:
             raise ValueError(f"mount.Ts cannot change at reset (the env's dt is {self.dt} s); make a new env")
         if scn is not self.scenario:
             self.scenario = scn
             self._make_mount(scn)
-        return super().reset(seed=seed, options=options)
+        obs, info = super().reset(seed=seed, options=options)
+        return obs, {"t": 0.0, "e": float(self.engine.S[0, self._e.S_E])}
 
-    def _get_obs(self, reference=None) -> np.ndarray:
-        m = self.mount
-        q_d, dq_d, ddq_d = reference or self.scenario.reference.at(self._k * m.Ts)
-        if self.both_axes:
-            return np.array([m.y, q_d, dq_d, ddq_d, m.tau_applied, m.y_el, m.tau_el])
-        return np.array([m.y, q_d, dq_d, ddq_d, m.tau_applied])
+    def _get_obs(self) -> np.ndarray:
+        return self.engine.observation(self.both_axes)[0].copy()
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action {action!r} is not allowed: an array of shape {self.action_space.shape} "
                              f"(torque / torque_limit)")
-        a = a.tolist()
-        if not all(math.isfinite(v) for v in a):
+        if not np.isfinite(a).all():
             raise ValueError(f"action {action!r} is not allowed: it must be finite")
-        m = self.mount
-        m.step(a[0] * self.torque_limit, a[1] * self.torque_limit if self.both_axes else None)
-        self._n_sat += m.tau_sat != m.tau_cmd
-        self._k += 1
-        t = self._k * m.Ts
-        reference = self.scenario.reference.at(t)
-        e = reference[0] - m.q
-        if t > self.scenario.t_from + 1e-12:  # Table 3's window; rectangle rule on the control grid
-            self._sum_e += abs(e)
-            self._sum_u += m.tau_applied * m.tau_applied
-            self._n_cost += 1
-        diverged = not abs(e) <= self._limit
-        span = max(self._n_cost, 1) * m.Ts
-        info = {"t": t, "e": e, "q": m.q, "q_load": m.q_load, "tau_applied": m.tau_applied,
-                "tau_friction": m.tau_friction, "tau_disturbance": m.tau_disturbance,
-                "J_e": self._sum_e * m.Ts / span, "J_e_arcsec": self._sum_e * m.Ts / span * ARCSEC,
-                "J_u": self._sum_u * m.Ts / span, "J_e_int": self._sum_e * m.Ts, "J_u_int": self._sum_u * m.Ts,
-                "saturated": self._n_sat / self._k, "diverged": diverged}
-        return self._get_obs(reference), -abs(e) * ARCSEC, diverged, self._k >= self._steps, info
+        eng, E = self.engine, self._e
+        if eng.S[0, E.S_STATUS] != E.OK:
+            raise RuntimeError(f"step() after the episode ended ({eng.failure(0)}): call reset()")
+        self._cmd[0] = a[0] * self.torque_limit
+        if self.both_axes:
+            self._cmd_el[0] = a[1] * self.torque_limit
+        eng.step(self._cmd, self._cmd_el)
+        S, d = eng.S[0], self.data
+        status = int(S[E.S_STATUS])
+        e = float(S[E.S_E])
+        info = {"t": float(S[E.S_K]) * eng.Ts, "e": e, "q": float(d.qpos[eng.qa["az_motor"]]),
+                "q_load": float(d.qpos[eng.qa["az_motor"]] + d.qpos[eng.qa["az_flex"]]),
+                "tau_applied": float(S[E.S_TAU_APPLIED]), "tau_friction": float(S[E.S_TAU_FR]),
+                "tau_disturbance": float(S[E.S_TAU_D]), **{k: float(v[0]) for k, v in eng.costs().items()},
+                "diverged": status == E.DIVERGED}
+        if status == E.FAILED:
+            info["failure"] = eng.failure(0)
+        return self._get_obs(), -abs(e) * ARCSEC, status != E.OK, bool(S[E.S_K] >= self._steps), info

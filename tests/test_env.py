@@ -55,7 +55,7 @@ def test_observation_is_what_a_controller_sees_never_the_true_state():
     obs, _ = env.reset(seed=0)
     for _ in range(50):
         obs, _, _, _, info = env.step(np.array([0.01]))
-        q_true = env.mount.q
+        q_true = info["q"]
         assert obs[0] != q_true and abs(obs[0] - q_true) < 1e-6  # the noisy, quantised encoder reading
         assert obs[1] - obs[0] != pytest.approx(info["e"], abs=1e-15)  # the true error is not recoverable
         assert obs[4] == info["tau_applied"]

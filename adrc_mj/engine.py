@@ -1,0 +1,637 @@
+"""The mount's closed loop, compiled once for a batch of N simulations (N = 1 included).
+
+Every front-end runs this engine: :class:`adrc_mj.mount.Mount` (N = 1), the replay and Table 3
+(:func:`adrc_mj.replay.replay_many`), the sweeps, the gymnasium env and its native vector env.
+
+Each simulation owns an ``MjData``. Per physics substep the engine writes the vectorised LuGre friction and the
+disturbance into ``qfrc_applied`` and the (lagged) motor torque into ``ctrl``, then calls MuJoCo's C ``mj_step``
+directly from compiled code (numba, through the symbol in the wheel's ``libmujoco``). Per control period it reads
+the encoder, runs each simulation's own observer ``x+ = Ad x + Bd [y, u]`` and eq. (3), and accumulates Table 3's
+costs; full traces are kept only when asked for. Simulations run on a thread pool (``numba.prange``), each on its
+own ``MjData``, so a batch gives every simulation bit for bit what it gets alone.
+
+Why not ``mujoco.batch``: LuGre must act between the substeps, so a batch driven from Python pays a ``Batch.step``
+call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; calling ``mj_step``
+from the compiled loop costs 0.75-0.9x a bare Python ``mj_step`` loop per simulation-step at N = 1 and about 0.45x
+at N = 64 on two threads (``scripts/bench_mount.py`` measures both, beside ``mujoco.batch`` as the floor).
+
+MuJoCo's warnings are errors here: a simulation whose warning counters rise (MuJoCo then resets its state) stops
+with status ``FAILED`` and the warning's text, instead of running on from a reset state. MuJoCo's own warning
+printer (stdout and ``MUJOCO_LOG.TXT`` in the working directory) is replaced by a compiled no-op on import; the
+engine reports every warning through Python's :mod:`warnings` instead.
+
+Layout: one row per simulation in a few float64 arrays, with named columns (``P_*`` plant parameters, ``S_*``
+plant state, ``C_*`` controller parameters and state); the per-simulation code reads like the paper's loop.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import warnings
+from pathlib import Path
+
+import mujoco
+import numba
+import numpy as np
+from llvmlite import binding as _llvm
+from numba import types
+from numba.extending import intrinsic
+
+from .friction import lugre_update
+
+__all__ = ["OK", "DIVERGED", "FAILED", "MountEngine", "ControllerRows", "SimulationFailed", "CHUNK", "SIGNALS"]
+
+
+class SimulationFailed(RuntimeError):
+    """MuJoCo warned (a bad position, velocity or acceleration) and reset a simulation: its run is void."""
+
+# ---------------------------------------------------------------------------------------------- MuJoCo's C API
+_LIB_PATH = next(str(p) for p in Path(mujoco.__file__).parent.glob("libmujoco.so*"))
+_llvm.load_library_permanently(_LIB_PATH)
+_mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
+NWARN = int(mujoco.mjtWarning.mjNWARNING)
+
+
+@numba.cfunc(types.void(types.voidptr))
+def _quiet_warning(msg):  # MuJoCo would print and append to ./MUJOCO_LOG.TXT; the engine reads the counters
+    return
+
+
+ctypes.c_void_p.in_dll(ctypes.CDLL(_LIB_PATH), "mju_user_warning").value = _quiet_warning.address
+
+
+@intrinsic
+def _f64(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+    return types.CPointer(types.float64)(types.uintp), codegen
+
+
+@intrinsic
+def _i32(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int32)))
+    return types.CPointer(types.int32)(types.uintp), codegen
+
+
+@intrinsic
+def _void(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.voidptr))
+    return types.voidptr(types.uintp), codegen
+
+
+# ---------------------------------------------------------------------------------------------- row layouts
+# Plant parameters, one row per simulation: period, substep, substeps, actuator limit and current loop,
+# disturbance, the azimuth and elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation
+# hold, reference, cost window, divergence limit.
+(P_TS, P_H, P_NSUB, P_LIM, P_LAG_A, P_LAG_B, P_D_AMP, P_D_W, P_D_PHASE,
+ P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
+ P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
+ P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
+ P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(37)
+# Plant state: time, period count, bristles, current loop, encoder readings, the period's torques (means over its
+# substeps), the reference at the end of the period, true error, running costs, status, noise read index.
+(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
+ S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_SUM_E, S_SUM_U, S_N_COST, S_N_SAT,
+ S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(27)
+# Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat; then its state:
+# period count, pending measurement, estimates, h_m_hat, the model's bristle, status.
+(C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS, C_F_ON, C_F_FC, C_F_DF, C_F_IVS, C_F_S0, C_F_S1, C_F_S2,
+ C_K, C_Y, C_E_HAT, C_ED_HAT, C_F_HAT, C_H_HAT, C_Z, C_STATUS, NC) = range(22)
+
+#: named columns of the plant state that the fronts read
+STATE = {"t": S_T, "y": S_Y, "y_el": S_Y_EL, "tau_cmd": S_TAU_CMD, "tau_sat": S_TAU_SAT,
+         "tau_applied": S_TAU_APPLIED, "tau_friction": S_TAU_FR, "tau_disturbance": S_TAU_D, "tau_el": S_TAU_EL,
+         "e": S_E}
+
+#: statuses of a simulation (``S_STATUS``): still fine, lost the reference (or a non-finite estimate or
+#: command), stopped by a MuJoCo warning (MuJoCo reset its state)
+OK, DIVERGED, FAILED = 0, 1, 2
+
+#: recorded signals (``record=True``), one row per control period
+SIGNALS = ("q", "q_meas", "q_d", "e", "tau", "tau_cmd", "f_hat", "e_dot_hat", "h_m_hat", "tau_friction",
+           "tau_disturbance")
+
+#: control periods per compiled call: the noise refill, Ctrl-C and the warning checks happen between calls
+CHUNK = 1000
+
+# address columns of one simulation (``A``): model, data, qpos, qvel, qfrc_applied, ctrl, warning counters
+_A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_QFRC, _A_CTRL, _A_WARN = range(7)
+# model indices shared by all simulations (``I``): sizes, then qpos/dof/actuator addresses
+_I_NQ, _I_NV, _I_NU, _I_QA_AZ, _I_QA_EL, _I_DOF_AZ, _I_DOF_EL, _I_U_AZ, _I_U_EL = range(9)
+
+_jit = numba.njit(cache=True, nogil=True, fastmath=False)
+_lugre = _jit(lugre_update)
+
+
+@_jit
+def _quantise(q, quantum):
+    return math.floor(q / quantum + 0.5) * quantum
+
+
+@_jit
+def _measure(P, i, q, noise):
+    """Encoder: sub-divisional error, noise, rounding to the quantum."""
+    if P[i, P_ENC_SA] != 0.0:
+        q = q + P[i, P_ENC_SA] * math.sin(P[i, P_ENC_SK] * q)
+    return _quantise(q + noise, P[i, P_ENC_Q])
+
+
+@_jit
+def _reference(P, S, i, t):
+    a, w = P[i, P_REF_A], P[i, P_REF_W]
+    s, c = math.sin(w * t), math.cos(w * t)
+    S[i, S_QD], S[i, S_DQD], S[i, S_DDQD] = a * s, a * w * c, -a * w * w * s
+
+
+@_jit
+def _warnings(A, i):
+    w = numba.carray(_i32(A[i, _A_WARN]), (2 * NWARN,))
+    total = 0
+    for j in range(NWARN):
+        total += w[2 * j + 1]
+    return total
+
+
+@_jit
+def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
+    """One control period of simulation ``i``: hold the command over the substeps (LuGre, disturbance, current
+    loop, saturation), then read the encoder and update the costs. ``cmd_el`` NaN: the elevation hold acts."""
+    qpos = numba.carray(_f64(A[i, _A_QPOS]), (I[_I_NQ],))
+    qvel = numba.carray(_f64(A[i, _A_QVEL]), (I[_I_NV],))
+    qfrc = numba.carray(_f64(A[i, _A_QFRC]), (I[_I_NV],))
+    ctrl = numba.carray(_f64(A[i, _A_CTRL]), (I[_I_NU],))
+    m, d = _void(A[i, _A_MODEL]), _void(A[i, _A_DATA])
+    da, de = I[_I_DOF_AZ], I[_I_DOF_EL]
+    lim = P[i, P_LIM]
+    u = min(max(cmd, -lim), lim)
+    if cmd_el == cmd_el:
+        tau_el = min(max(cmd_el, -lim), lim)
+    elif P[i, P_EL_HOLD] != 0.0:  # sampled PD from the elevation state at the start of the period
+        tau_el = P[i, P_EL_KP] * (P[i, P_EL_QREF] - qpos[I[_I_QA_EL]]) - P[i, P_EL_KD] * qvel[de]
+    else:
+        tau_el = 0.0
+    ctrl[I[_I_U_EL]] = tau_el
+    h, lag_a, lag_b = P[i, P_H], P[i, P_LAG_A], P[i, P_LAG_B]
+    amp, w, phase = P[i, P_D_AMP], P[i, P_D_W], P[i, P_D_PHASE]
+    lag, t, z_az, z_el = S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL]
+    sum_ta = sum_fr = sum_d = 0.0
+    n = int(P[i, P_NSUB])
+    for _ in range(n):
+        ta = u + (lag - u) * lag_b  # mean motor torque over the substep (exact first-order lag)
+        lag = u + (lag - u) * lag_a
+        dist = amp * math.sin(w * t + phase)
+        fr = 0.0
+        if P[i, P_FA_ON] != 0.0:
+            z_az, _, F = _lugre(z_az, qvel[da], h, P[i, P_FA_FC], P[i, P_FA_DF], P[i, P_FA_IVS], P[i, P_FA_S0],
+                                P[i, P_FA_S1], P[i, P_FA_S2])
+            fr = -F
+        if P[i, P_FE_ON] != 0.0:
+            z_el, _, F = _lugre(z_el, qvel[de], h, P[i, P_FE_FC], P[i, P_FE_DF], P[i, P_FE_IVS], P[i, P_FE_S0],
+                                P[i, P_FE_S1], P[i, P_FE_S2])
+            qfrc[de] = -F
+        ctrl[I[_I_U_AZ]] = ta
+        qfrc[da] = dist + fr
+        _mj_step(m, d)
+        t += h
+        sum_ta += ta
+        sum_fr += fr
+        sum_d += dist
+    S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL] = lag, t, z_az, z_el
+    S[i, S_TAU_CMD], S[i, S_TAU_SAT], S[i, S_TAU_EL] = cmd, u, tau_el
+    S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D] = sum_ta / n, sum_fr / n, sum_d / n
+
+    q = qpos[I[_I_QA_AZ]]
+    noise_k = 0.0
+    if P[i, P_ENC_NOISE] != 0.0:  # the Python side keeps the samples of the coming periods ready
+        j = int(S[i, S_NOISE_I])
+        noise_k = noise[i, j]
+        S[i, S_NOISE_I] = j + 1
+    y = _measure(P, i, q, noise_k)
+    if P[i, P_ENC_DELAY] != 0.0:
+        y, S[i, S_Y_PREV] = S[i, S_Y_PREV], y
+    S[i, S_Y] = y
+    S[i, S_Y_EL] = _quantise(qpos[I[_I_QA_EL]], P[i, P_ENC_Q])
+
+    k = S[i, S_K] + 1.0
+    S[i, S_K] = k
+    tk = k * P[i, P_TS]
+    _reference(P, S, i, tk)
+    e = S[i, S_QD] - q
+    S[i, S_E] = e
+    if tk > P[i, P_T_FROM] + 1e-12:  # Table 3's window; rectangle rule on the control grid
+        S[i, S_SUM_E] += abs(e)
+        S[i, S_SUM_U] += S[i, S_TAU_APPLIED] * S[i, S_TAU_APPLIED]
+        S[i, S_N_COST] += 1.0
+    if u != cmd:
+        S[i, S_N_SAT] += 1.0
+    failed = _warnings(A, i)
+    if failed:
+        S[i, S_STATUS], S[i, S_FAIL_T], S[i, S_FAIL_INFO] = FAILED, tk, failed
+    elif not abs(e) <= P[i, P_E_LIMIT]:
+        S[i, S_STATUS], S[i, S_FAIL_T], S[i, S_FAIL_INFO] = DIVERGED, tk, e
+
+
+@_jit
+def _ctrl_torque(C, i, q_meas, q_d, dq_d):
+    """Eq. (3) for the period that starts at ``t = k Ts``, from the encoder reading (predictive estimator)."""
+    t = C[i, C_K] * C[i, C_TS]
+    y = q_d - q_meas
+    if C[i, C_F_ON] != 0.0:  # h_m_hat: the controller's LuGre model on the estimated velocity
+        C[i, C_Z], _, C[i, C_H_HAT] = _lugre(C[i, C_Z], dq_d - C[i, C_ED_HAT], C[i, C_TS], C[i, C_F_FC],
+                                             C[i, C_F_DF], C[i, C_F_IVS], C[i, C_F_S0], C[i, C_F_S1], C[i, C_F_S2])
+    C[i, C_Y] = y
+    if t < C[i, C_T_ON]:
+        return 0.0
+    tau = C[i, C_H_HAT] + C[i, C_J_HAT] * (C[i, C_F_HAT] + C[i, C_KP] * y + C[i, C_KD] * C[i, C_ED_HAT])
+    if not (tau == tau and abs(tau) < math.inf):
+        C[i, C_STATUS] = DIVERGED
+        return 0.0
+    return min(max(tau, -C[i, C_TAU_MAX]), C[i, C_TAU_MAX])
+
+
+@_jit
+def _ctrl_update(C, X, OM, W, i, tau_applied):
+    """Feed the observer the period's measurement and the torque actually applied: ``x+ = Ad x + Bd [y, u]``,
+    and the next estimates ``C x+``, in one product with ``OM = [[Ad, Bd], [C Ad, C Bd]]``."""
+    m = X.shape[1]
+    u = (tau_applied - C[i, C_H_HAT]) / C[i, C_J_HAT]
+    y = C[i, C_Y]
+    out = W[i]
+    for r in range(m + 3):
+        acc = OM[i, r, m] * y + OM[i, r, m + 1] * u
+        for c in range(m):
+            acc += OM[i, r, c] * X[i, c]
+        out[r] = acc
+    X[i, :] = out[:m]
+    C[i, C_E_HAT], C[i, C_ED_HAT], C[i, C_F_HAT] = out[m], out[m + 1], out[m + 2]
+    C[i, C_K] += 1.0
+
+
+@_jit
+def _record(R, P, S, C, i, k, tau_cmd, f_hat, ed_hat, h_hat):
+    if R.shape[2] > k:
+        R[i, 0, k] = S[i, S_QD] - S[i, S_E]
+        R[i, 1, k], R[i, 2, k], R[i, 3, k] = S[i, S_Y], S[i, S_QD], S[i, S_E]
+        R[i, 4, k], R[i, 5, k] = S[i, S_TAU_APPLIED], tau_cmd
+        R[i, 6, k], R[i, 7, k], R[i, 8, k] = f_hat, ed_hat, h_hat
+        R[i, 9, k], R[i, 10, k] = S[i, S_TAU_FR], S[i, S_TAU_D]
+
+
+@_jit
+def _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end):
+    """Simulation ``i`` under its own ADR controller until period ``k_end`` or until it stops."""
+    while S[i, S_K] < k_end and S[i, S_STATUS] == OK:
+        k = int(S[i, S_K])
+        tau = _ctrl_torque(C, i, S[i, S_Y], S[i, S_QD], S[i, S_DQD])
+        f_hat, ed_hat, h_hat = C[i, C_F_HAT], C[i, C_ED_HAT], C[i, C_H_HAT]
+        if C[i, C_STATUS] != OK or not (f_hat == f_hat and abs(f_hat) < math.inf):
+            S[i, S_STATUS], S[i, S_FAIL_T], S[i, S_FAIL_INFO] = DIVERGED, k * P[i, P_TS], f_hat
+            return
+        lim = P[i, P_LIM]  # the command passes as the env's action, a fraction of the limit: the replay and an
+        cmd = (tau / lim) * lim if lim < math.inf else tau  # env driven by ADRCPolicy agree bit for bit
+        _plant_period(P, S, A, I, noise, i, cmd, math.nan)
+        _ctrl_update(C, X, OM, W, i, S[i, S_TAU_APPLIED])
+        _record(R, P, S, C, i, k, cmd, f_hat, ed_hat, h_hat)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _closed_loop_par(P, S, A, I, noise, C, X, OM, W, R, k_end):
+    for i in numba.prange(P.shape[0]):
+        _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
+
+
+@_jit
+def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
+    for i in range(P.shape[0]):
+        _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _plant_par(P, S, A, I, noise, cmd, cmd_el, active):
+    for i in numba.prange(P.shape[0]):
+        if active[i]:
+            _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+
+
+@_jit
+def _plant_ser(P, S, A, I, noise, cmd, cmd_el, active):
+    for i in range(P.shape[0]):
+        if active[i]:
+            _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+
+
+@_jit
+def _policy(C, X, OM, W, obs, applied_known, out):
+    """The batched ADRCPolicy: feed each observer the applied torque of the last period, then eq. (3)."""
+    for i in range(C.shape[0]):
+        if applied_known[i]:
+            _ctrl_update(C, X, OM, W, i, obs[i, 4])
+        out[i] = _ctrl_torque(C, i, obs[i, 0], obs[i, 1], obs[i, 2])
+
+
+# ---------------------------------------------------------------------------------------------- Python side
+def _parallel(n: int) -> bool:
+    return n >= 2 and numba.get_num_threads() > 1
+
+
+def _lugre_row(p) -> list[float]:
+    if p is None:
+        return [0.0] * 7
+    return [1.0, p.Fc, p.Fs - p.Fc, 1.0 / p.vs, p.s0, p.s1, p.s2]
+
+
+def plant_row(scn, h: float) -> np.ndarray:
+    """The ``P_*`` row of one :class:`~adrc_mj.scenarios.MountScenario` for a model whose timestep is ``h``."""
+    mp = scn.mount
+    ratio = mp.Ts / h
+    n = int(round(ratio))
+    if not (n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)):
+        raise ValueError(f"control period Ts={mp.Ts!r} s must be a positive integer multiple of the model timestep "
+                         f"{h!r} s (Ts/timestep = {ratio!r})")
+    lag_a = math.exp(-h / mp.tau_i) if mp.tau_i > 0.0 else 0.0  # tau+ = u + (tau - u) a over a substep
+    lag_b = mp.tau_i * (1.0 - lag_a) / h  # and its mean over the substep u + (tau - u) b
+    dist, enc, hold = mp.disturbance, mp.encoder, mp.el_hold
+    row = [mp.Ts, h, n, mp.torque_limit, lag_a, lag_b, dist.amplitude if dist.enabled else 0.0, dist.omega,
+           dist.phase, *_lugre_row(mp.friction_az), *_lugre_row(mp.friction_el),
+           enc.quantum, enc.subdiv_amplitude, 2.0 * math.pi / enc.subdiv_period, enc.noise_std, float(enc.delay),
+           float(hold.enabled), hold.kp, hold.kd, hold.q_ref,
+           scn.reference.amplitude, scn.reference.omega, scn.t_from, scn.divergence_limit]
+    return np.array(row, dtype=np.float64)
+
+
+class ControllerRows:
+    """The ``C_*`` rows, observer states and padded observer matrices of a batch of ADR controllers.
+
+    ``oms[i] = [[Ad, Bd], [C Ad, C Bd]]`` of controller i; ``OM`` holds them padded with zeros to the largest
+    observer of the batch: a padded state stays zero, so observers of different sizes share one array."""
+
+    def __init__(self, rows, oms: list[np.ndarray]):
+        self.oms = list(oms)
+        n, m = len(self.oms), max(om.shape[1] - 2 for om in self.oms)
+        self.C = np.array(rows, dtype=np.float64).reshape(n, NC)
+        self.OM = np.zeros((n, m + 3, m + 2))
+        for i, om in enumerate(self.oms):
+            mi = om.shape[1] - 2  # rows: state, then the 3 estimates; columns: state, then y and u
+            for rows_to, rows_from in ((slice(0, mi), slice(0, mi)), (slice(m, m + 3), slice(mi, mi + 3))):
+                self.OM[i, rows_to, :mi] = om[rows_from, :mi]
+                self.OM[i, rows_to, m:] = om[rows_from, mi:]
+        self.X = np.zeros((n, m))
+        self.W = np.zeros((n, m + 3))  # each simulation's scratch for x+ and the estimates
+        self._initial = self.C.copy()
+
+    @staticmethod
+    def row(controller, Ts: float, friction) -> np.ndarray:
+        """One controller's row: eq. (3)'s gains, its switch-on and torque limit, the sample period and the LuGre
+        model of ``h_m_hat`` (None: ``h_m_hat = 0``)."""
+        row = np.zeros(NC)
+        row[[C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS]] = (controller.kp, controller.kd, controller.J_hat,
+                                                               controller.t_on, controller.tau_max, Ts)
+        row[C_F_ON:C_F_S2 + 1] = _lugre_row(friction)
+        return row
+
+    @staticmethod
+    def concat(parts: list["ControllerRows"]) -> "ControllerRows":
+        """One batch from several (each at its initial state)."""
+        return ControllerRows(np.vstack([p._initial for p in parts]), [om for p in parts for om in p.oms])
+
+    def reset(self, ids=None) -> None:
+        ids = slice(None) if ids is None else ids
+        self.C[ids] = self._initial[ids]
+        self.X[ids] = 0.0
+
+
+class MountEngine:
+    """N mount simulations, stepped a control period at a time or run in closed loop with a batch of ADR
+    controllers.
+
+    Parameters
+    ----------
+    scenarios : sequence of :class:`~adrc_mj.scenarios.MountScenario`, one per simulation; their ``mount.Ts``
+        must be equal.
+    model : the ``MjModel`` every simulation runs (default: ``models/scene.xml``), or one per simulation.
+    datas : existing ``MjData`` to step (one per simulation; the gymnasium env passes its own), else made here.
+    record : number of control periods to keep full traces for (0: costs only).
+    stop_on_divergence : stop a simulation once its true error passes the scenario's divergence limit.
+    """
+
+    def __init__(self, scenarios, model=None, datas=None, record: int = 0, stop_on_divergence: bool = True):
+        from .mount import load_model, validate_model
+
+        self.scenarios = list(scenarios)
+        n = len(self.scenarios)
+        if n == 0:
+            raise ValueError("a MountEngine needs at least one scenario")
+        models = model if isinstance(model, (list, tuple)) else [model if model is not None else load_model()] * n
+        if len(models) != n:
+            raise ValueError(f"{len(models)} models for {n} simulations: give one model or one per simulation")
+        for m in {id(m): m for m in models}.values():
+            validate_model(m)
+        self.models = list(models)
+        self.datas = list(datas) if datas is not None else [mujoco.MjData(m) for m in self.models]
+        Ts = {s.mount.Ts for s in self.scenarios}
+        if len(Ts) != 1:
+            raise ValueError(f"the simulations of one batch share the control period; got Ts = {sorted(Ts)}")
+        self.Ts = Ts.pop()
+        m0 = self.models[0]
+        self.h = float(m0.opt.timestep)
+        self.P = np.array([plant_row(s, float(m.opt.timestep)) for s, m in zip(self.scenarios, self.models)])
+        if not stop_on_divergence:  # a bare plant (Mount) runs wherever its commands take it
+            self.P[:, P_E_LIMIT] = math.inf
+        self.n_substeps = int(self.P[0, P_NSUB])
+        self.S = np.zeros((n, NS))
+
+        def jid(name):
+            return mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+        def uid(name):
+            return mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+
+        self._joints = {j: jid(j) for j in ("az_motor", "az_flex", "el_motor", "el_flex")}
+        qa = {j: int(m0.jnt_qposadr[i]) for j, i in self._joints.items()}
+        dof = {j: int(m0.jnt_dofadr[i]) for j, i in self._joints.items()}
+        self.qa, self.dof = qa, dof
+        self.I = np.array([m0.nq, m0.nv, m0.nu, qa["az_motor"], qa["el_motor"], dof["az_motor"], dof["el_motor"],
+                           uid("az"), uid("el")], dtype=np.int64)
+        self.A = np.array([[m._address, d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
+                            d.qfrc_applied.ctypes.data, d.ctrl.ctypes.data, d.warning.lastinfo.ctypes.data]
+                           for m, d in zip(self.models, self.datas)], dtype=np.uintp)
+        self._noise_std = self.P[:, P_ENC_NOISE]
+        self._noise_buf = CHUNK + 2  # a chunk of periods and the reading at reset fit between two refills
+        self.noise = np.zeros((n, self._noise_buf))
+        self._rngs: list = [None] * n
+        self.R = np.zeros((n, len(SIGNALS), int(record)))
+        self._no_el = np.full(n, np.nan)
+        self.reset()
+
+    @property
+    def n(self) -> int:
+        return len(self.scenarios)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, ids=None, seeds=None, q0: float = 0.0) -> None:
+        """Reset simulations ``ids`` (default all): tube at zenith at rest, azimuth motor at ``q0``, elevation
+        compliance pre-deflected by gravity, bristles relaxed, time 0; ``seeds`` (one each) seed the encoder
+        noise. Reads the encoder at t = 0."""
+        ids = range(self.n) if ids is None else [int(i) for i in ids]
+        seeds = [None] * len(ids) if seeds is None else list(seeds)
+        key = mujoco.mj_name2id(self.models[0], mujoco.mjtObj.mjOBJ_KEY, "home")
+        i_elf = self.dof["el_flex"]
+        for i, seed in zip(ids, seeds):
+            m, d, scn = self.models[i], self.datas[i], self.scenarios[i]
+            if key >= 0:
+                mujoco.mj_resetDataKeyframe(m, d, key)
+            else:
+                mujoco.mj_resetData(m, d)
+            d.qpos[self.qa["az_motor"]] = q0
+            if scn.mount.el_hold.enabled:
+                d.qpos[self.qa["el_motor"]] = scn.mount.el_hold.q_ref
+            k_elf = float(m.jnt_stiffness[self._joints["el_flex"]])
+            for _ in range(3):  # q_f = -bias(q_f) / k, a contraction (the bias barely depends on q_f)
+                mujoco.mj_forward(m, d)
+                d.qpos[self.qa["el_flex"]] = -float(d.qfrc_bias[i_elf]) / k_elf
+            mujoco.mj_forward(m, d)
+            self.S[i] = 0.0
+            self._rngs[i] = np.random.default_rng(seed)
+            self.S[i, S_NOISE_I] = self._noise_buf
+            self._refill(i, 1)
+            y = _measure(self.P, i, q0, self.noise[i, 0] if self._noise_std[i] else 0.0)
+            self.S[i, S_NOISE_I] = 1
+            self.S[i, S_Y] = self.S[i, S_Y_PREV] = y
+            self.S[i, S_Y_EL] = _quantise(d.qpos[self.qa["el_motor"]], self.P[i, P_ENC_Q])
+            _reference(self.P, self.S, i, 0.0)
+            self.S[i, S_E] = self.S[i, S_QD] - q0
+        self._check_warnings(ids)
+
+    def _refill(self, i: int, need: int) -> None:
+        """Make ``need`` encoder-noise samples ready for simulation ``i``: drawn in order from its own Generator,
+        so the sequence does not depend on how the run is cut into calls."""
+        j = int(self.S[i, S_NOISE_I])
+        if self._noise_std[i] == 0.0 or self._noise_buf - j >= need:
+            return
+        rest = self._noise_buf - j
+        self.noise[i, :rest] = self.noise[i, j:]
+        self.noise[i, rest:] = self._noise_std[i] * self._rngs[i].standard_normal(self._noise_buf - rest)
+        self.S[i, S_NOISE_I] = 0
+
+    def _check_warnings(self, ids) -> None:
+        for i in ids:
+            d = self.datas[i]
+            for w in range(NWARN):
+                if d.warning[w].number and self.S[i, S_STATUS] != FAILED:
+                    self.S[i, S_STATUS], self.S[i, S_FAIL_T] = FAILED, self.S[i, S_K] * self.Ts
+                    self.S[i, S_FAIL_INFO] = w
+                    warnings.warn(self.failure(i), RuntimeWarning, stacklevel=3)
+
+    def failure(self, i: int) -> str | None:
+        """Why simulation ``i`` stopped, in words (None while it is fine)."""
+        status, t = int(self.S[i, S_STATUS]), self.S[i, S_FAIL_T]
+        if status == OK:
+            return None
+        if status == DIVERGED:
+            e = self.S[i, S_FAIL_INFO]
+            limit = self.P[i, P_E_LIMIT]
+            return f"diverged at t={t:.3f} s (|e| = {abs(e):.3g} rad > {limit:.3g} rad, or a non-finite estimate)"
+        d = self.datas[i]
+        texts = [mujoco.mju_warningText(mujoco.mjtWarning(w), d.warning[w].lastinfo)
+                 for w in range(NWARN) if d.warning[w].number]
+        return f"MuJoCo warned at t={t:.3f} s and reset the simulation: " + "; ".join(texts)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, cmd, cmd_el=None, mask=None) -> None:
+        """One control period of every running simulation (of those in the boolean ``mask``, if given) with torque
+        commands ``cmd`` (N m, shape (N,)) and, optionally, elevation commands ``cmd_el`` (NaN or None: the
+        elevation hold)."""
+        cmd = np.ascontiguousarray(cmd, dtype=np.float64).reshape(self.n)
+        cmd_el = self._no_el if cmd_el is None else np.ascontiguousarray(cmd_el, dtype=np.float64).reshape(self.n)
+        active = self.S[:, S_STATUS] == OK
+        if mask is not None:
+            active &= mask
+        for i in np.flatnonzero((self._noise_std > 0) & active):
+            self._refill(i, 1)
+        (_plant_par if _parallel(self.n) else _plant_ser)(self.P, self.S, self.A, self.I, self.noise, cmd, cmd_el,
+                                                          active)
+        failed = np.flatnonzero(active & (self.S[:, S_STATUS] == FAILED))
+        if len(failed):
+            self._warn(failed)
+
+    def _warn(self, ids) -> None:
+        for i in ids:
+            warnings.warn(f"simulation {i}: {self.failure(i)}", RuntimeWarning, stacklevel=3)
+
+    def run(self, ctrl: ControllerRows, periods: int, progress=None) -> None:
+        """Run every simulation under its controller (row i of ``ctrl``) for ``periods`` control periods, or until
+        it stops; compiled chunks of :data:`CHUNK` periods, so Ctrl-C and the warning checks act between them."""
+        if len(ctrl.C) != self.n:
+            raise ValueError(f"{len(ctrl.C)} controllers for {self.n} simulations")
+        k_end = int(self.S[:, S_K].min()) + int(periods)
+        loop = _closed_loop_par if _parallel(self.n) else _closed_loop_ser
+        while True:
+            k_now = int(self.S[:, S_K].min())
+            running = self.S[:, S_STATUS] == OK
+            if k_now >= k_end or not running.any():
+                break
+            k_next = min(k_now + CHUNK, k_end)
+            for i in np.flatnonzero((self._noise_std > 0) & running):
+                self._refill(i, k_next - int(self.S[i, S_K]))
+            loop(self.P, self.S, self.A, self.I, self.noise, ctrl.C, ctrl.X, ctrl.OM, ctrl.W, self.R, float(k_next))
+            failed = np.flatnonzero(running & (self.S[:, S_STATUS] == FAILED))
+            if len(failed):
+                self._warn(failed)
+            if progress is not None:
+                progress(k_next - k_now)
+
+    # ------------------------------------------------------------------ read-outs
+    def costs(self) -> dict:
+        """Table 3's costs of every simulation so far, as arrays: means and integrals over ``t > t_from``, and the
+        share of periods whose command was saturated."""
+        from .metrics import ARCSEC
+
+        S, Ts = self.S, self.Ts
+        span = np.maximum(S[:, S_N_COST], 1.0) * Ts
+        J_e = S[:, S_SUM_E] * Ts / span
+        return {"J_e": J_e, "J_u": S[:, S_SUM_U] * Ts / span, "J_e_arcsec": J_e * ARCSEC,
+                "J_e_int": S[:, S_SUM_E] * Ts, "J_u_int": S[:, S_SUM_U] * Ts,
+                "saturated": S[:, S_N_SAT] / np.maximum(S[:, S_K], 1.0)}
+
+    def observation(self, both_axes: bool = False) -> np.ndarray:
+        """``[encoder reading, q_d, q_d', q_d'', last applied torque]`` per simulation (and, with ``both_axes``,
+        the elevation encoder and torque): what a real controller sees at the end of the period."""
+        cols = [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])
+        return self.S[:, cols]
+
+    def trace(self, i: int, n: int | None = None) -> dict:
+        """The recorded signals of simulation ``i`` (its first ``n`` periods)."""
+        k = int(self.S[i, S_K]) if n is None else n
+        return {name: self.R[i, j, :k].copy() for j, name in enumerate(SIGNALS)}
+
+
+def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray) -> np.ndarray:
+    """Torque commands (N m) of a batch of ADR controllers for observations ``obs`` (N, >= 5)."""
+    out = np.empty(len(ctrl.C))
+    _policy(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, np.ascontiguousarray(obs, dtype=np.float64), applied_known, out)
+    return out
+
+
+@_jit
+def _update_one(C, X, OM, W, i, tau_applied):
+    _ctrl_update(C, X, OM, W, i, tau_applied)
+
+
+def policy_update(ctrl: ControllerRows, i: int, tau_applied: float) -> None:
+    """Feed controller ``i`` the torque applied over the period its last command opened."""
+    _update_one(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, i, tau_applied)
+
+
+def set_threads(nthread: int | None) -> None:
+    """Threads of the compiled loop (None: one per core)."""
+    if nthread is None:
+        nthread = numba.config.NUMBA_NUM_THREADS
+    if not (isinstance(nthread, int) and not isinstance(nthread, bool) and
+            1 <= nthread <= numba.config.NUMBA_NUM_THREADS):
+        raise ValueError(f"nthread={nthread!r} is not allowed: an integer from 1 to "
+                         f"{numba.config.NUMBA_NUM_THREADS} (this machine's cores) or None")
+    numba.set_num_threads(nthread)
+
+

@@ -1,0 +1,153 @@
+"""The batched mount engine: a batch gives each simulation what it gets alone, MuJoCo's resets are failures, the
+native vector env autoresets and seeds like gymnasium's own, and bad runs are clear errors."""
+import os
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from adrc_mj import ADRCPolicy, replay_many
+from adrc_mj.engine import SimulationFailed
+from adrc_mj.envs import TelescopeMountEnv
+from adrc_mj.mount import Mount, MountParams, DisturbanceParams
+
+ENV_ID = "adrc_mj/TelescopeMount-v0"
+SHORT = {"T": 5.4, "mount.encoder.noise_std": 5e-8}  # noise on: the seeds matter
+RUNS = [{"observer": "eso3", "omega_o": 140.0, "seed": 1, "overrides": SHORT},
+        {"observer": "am-reso", "omega_o": 600.0, "seed": 2, "overrides": SHORT},  # 8 states beside 3: padding
+        {"observer": "reso", "omega_o": 80.0, "seed": 1, "overrides": {**SHORT, "friction_scale": 1.1}},
+        {"observer": "am-eso5", "omega_o": 450.0, "seed": 3,
+         "overrides": {**SHORT, "mount.disturbance.amplitude": 0.5, "mount.tau_i": 3e-4}},
+        {"observer": "am-reso", "omega_o": 200.0, "seed": 0, "overrides": SHORT}]  # an unstable observer
+
+
+def test_a_batch_gives_each_simulation_bit_for_bit_what_it_gets_alone():
+    batch = replay_many(RUNS, record=True)
+    for run, b in zip(RUNS, batch):
+        (alone,) = replay_many([run], record=True, nthread=1)
+        assert b.status == alone.status
+        assert b.costs == alone.costs
+        if b.signals is not None:
+            for name in b.signals:
+                assert np.array_equal(b.signals[name], alone.signals[name]), name
+    assert [r.status for r in batch] == ["ok", "ok", "ok", "ok", "unstable"]
+    assert "not Hurwitz" in batch[4].error and batch[4].costs is None
+    costs = [r.costs["J_e"] for r in batch[:4]]
+    assert len(set(costs)) == 4  # the runs really differ
+
+
+def test_seed_and_overrides_reach_their_own_simulation():
+    a, b, c = replay_many([dict(RUNS[0]), dict(RUNS[0], seed=7), dict(RUNS[0], overrides={"T": 5.4})])
+    assert a.costs != b.costs  # another noise realisation
+    assert c.costs != a.costs  # noise off
+
+
+def test_the_env_driven_by_adrcpolicy_is_the_replay():
+    (replay,) = replay_many([RUNS[2]])
+    env = gym.make(ENV_ID, overrides=RUNS[2]["overrides"])
+    policy = ADRCPolicy("reso", 80.0, friction_scale=1.1)
+    obs, _ = env.reset(seed=RUNS[2]["seed"])
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+    assert info["J_e"] == replay.costs["J_e"] and info["J_u"] == replay.costs["J_u"]
+
+
+def test_mujoco_reset_is_a_failure_never_a_finite_result(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    huge = {"T": 5.4, "mount.disturbance.amplitude": 1e300}
+    with pytest.warns(RuntimeWarning, match="MuJoCo warned"):
+        (res,) = replay_many([{"observer": "eso3", "omega_o": 140.0, "overrides": huge}])
+    assert res.status == "failed" and res.costs is None and "unstable" in res.error
+    mt = Mount(MountParams(disturbance=DisturbanceParams(amplitude=1e300)))
+    mt.reset()
+    with pytest.raises(SimulationFailed, match="MuJoCo warned"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mt.step(0.0)
+    env = TelescopeMountEnv(overrides=huge)
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, _, terminated, _, info = env.step(np.zeros(1))
+    assert terminated and "MuJoCo warned" in info["failure"]
+    assert not os.path.exists(tmp_path / "MUJOCO_LOG.TXT")  # warnings reach Python, not a stray file
+
+
+def test_diverged_runs_have_a_status_and_no_costs():
+    (res,) = replay_many([{"observer": "am-reso", "omega_o": 450.0,
+                           "overrides": {"mount.torque_limit": 1e9, "T": 10.0}}])
+    assert res.status == "diverged" and res.costs is None and "diverged at t=" in res.error
+
+
+def test_native_vector_env_autoresets_next_step_and_seeds_like_sync():
+    n = 3
+    kw = dict(T=0.004, t_from=0.0, mount__encoder__noise_std=5e-8)
+    vec = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    assert isinstance(vec.unwrapped, gym.vector.VectorEnv)
+    singles = [TelescopeMountEnv(**kw) for _ in range(n)]
+    obs, _ = vec.reset(seed=10)
+    for i, env in enumerate(singles):
+        o, _ = env.reset(seed=10 + i)
+        assert np.array_equal(obs[i], o)
+    actions = np.linspace(-0.02, 0.02, n)[:, None]
+    for k in range(4):
+        obs, reward, term, trunc, info = vec.step(actions)
+        for i, env in enumerate(singles):
+            o, r, _, tr, inf = env.step(actions[i])
+            assert np.array_equal(obs[i], o) and reward[i] == r and trunc[i] == tr
+            assert info["J_u"][i] == inf["J_u"] and info["_J_u"][i]
+    assert trunc.all() and not term.any()
+    obs, reward, term, trunc, info = vec.step(actions)  # the autoreset step: actions ignored, episodes restart
+    assert np.array_equal(reward, np.zeros(n)) and not (term | trunc).any()
+    assert np.array_equal(info["t"], np.zeros(n)) and np.array_equal(obs[:, 4], np.zeros(n))
+    obs, *_ = vec.step(actions)
+    for i, env in enumerate(singles):
+        env.reset()  # the single env's np_random goes on as the copy's does
+        o, *_ = env.step(actions[i])
+        assert np.array_equal(obs[i], o)
+    vec.close()
+
+
+def test_batched_policy_on_the_vector_env_is_replay_many():
+    runs = [{"observer": "reso", "omega_o": 80.0, "seed": 5 + i, "overrides": SHORT} for i in range(3)]
+    expected = replay_many(runs)
+    vec = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", T=5.4,
+                       mount__encoder__noise_std=5e-8)
+    policy = ADRCPolicy("reso", 80.0, n=3)
+    obs, _ = vec.reset(seed=5)
+    for _ in range(5400):
+        obs, _, term, trunc, info = vec.step(policy(obs))
+    assert trunc.all()
+    for i, r in enumerate(expected):
+        assert info["J_e"][i] == r.costs["J_e"] and info["J_u"][i] == r.costs["J_u"]
+
+
+@pytest.mark.parametrize("runs, word", [
+    ({"observer": "eso3", "omega_o": 1.0}, "list of dicts"),
+    ([{"observer": "eso3"}], "required"),
+    ([{"observer": "eso3", "omega_o": 1.0, "colour": 1}], "unknown"),
+    ([{"observer": "eso-x", "omega_o": 1.0}], "unknown observer"),
+    ([{"observer": "eso3", "omega_o": True}], "omega_o"),
+    ([{"observer": "eso3", "omega_o": -5.0}], "omega_o"),
+    ([{"observer": "eso3", "omega_o": 100.0, "seed": 1.5}], "seed"),
+    ([{"observer": "eso3", "omega_o": 100.0, "overrides": ["T", 5]}], "overrides"),
+    ([{"observer": "eso3", "omega_o": 100.0, "overrides": {"T": 1e9}}], "limit"),
+])
+def test_bad_runs_are_clear_errors(runs, word):
+    with pytest.raises(ValueError, match=word):
+        replay_many(runs)
+
+
+def test_bad_thread_counts_and_vector_arguments():
+    with pytest.raises(ValueError, match="nthread"):
+        replay_many([RUNS[0]], nthread=0)
+    with pytest.raises(ValueError, match="num_envs"):
+        gym.make_vec(ENV_ID, num_envs=0, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        vec.step(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="finite"):
+        vec.step(np.full((2, 1), np.nan))
