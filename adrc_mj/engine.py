@@ -91,10 +91,11 @@ def _void(typingctx, addr):
  P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
  P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(37)
 # Plant state: time, period count, bristles, current loop, encoder readings, the period's torques (means over its
-# substeps), the reference at the end of the period, true error, running costs, status, noise read index.
+# substeps), the reference at the end of the period, true error, motor and load azimuth, running costs, status,
+# noise read index.
 (S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
- S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_SUM_E, S_SUM_U, S_N_COST, S_N_SAT,
- S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(27)
+ S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U, S_N_COST,
+ S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(29)
 # Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat; then its state:
 # period count, pending measurement, estimates, h_m_hat, the model's bristle, status.
 (C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS, C_F_ON, C_F_FC, C_F_DF, C_F_IVS, C_F_S0, C_F_S1, C_F_S2,
@@ -103,7 +104,7 @@ def _void(typingctx, addr):
 #: named columns of the plant state that the fronts read
 STATE = {"t": S_T, "y": S_Y, "y_el": S_Y_EL, "tau_cmd": S_TAU_CMD, "tau_sat": S_TAU_SAT,
          "tau_applied": S_TAU_APPLIED, "tau_friction": S_TAU_FR, "tau_disturbance": S_TAU_D, "tau_el": S_TAU_EL,
-         "e": S_E}
+         "e": S_E, "q": S_Q, "q_load": S_Q_LOAD}
 
 #: statuses of a simulation (``S_STATUS``): still fine, lost the reference (or a non-finite estimate or
 #: command), stopped by a MuJoCo warning (MuJoCo reset its state)
@@ -119,7 +120,7 @@ CHUNK = 1000
 # address columns of one simulation (``A``): model, data, qpos, qvel, qfrc_applied, ctrl, warning counters
 _A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_QFRC, _A_CTRL, _A_WARN = range(7)
 # model indices shared by all simulations (``I``): sizes, then qpos/dof/actuator addresses
-_I_NQ, _I_NV, _I_NU, _I_QA_AZ, _I_QA_EL, _I_DOF_AZ, _I_DOF_EL, _I_U_AZ, _I_U_EL = range(9)
+_I_NQ, _I_NV, _I_NU, _I_QA_AZ, _I_QA_AZF, _I_QA_EL, _I_DOF_AZ, _I_DOF_EL, _I_U_AZ, _I_U_EL = range(10)
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 _lugre = _jit(lugre_update)
@@ -203,6 +204,7 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D] = sum_ta / n, sum_fr / n, sum_d / n
 
     q = qpos[I[_I_QA_AZ]]
+    S[i, S_Q], S[i, S_Q_LOAD] = q, q + qpos[I[_I_QA_AZF]]
     noise_k = 0.0
     if P[i, P_ENC_NOISE] != 0.0:  # the Python side keeps the samples of the coming periods ready
         j = int(S[i, S_NOISE_I])
@@ -272,7 +274,7 @@ def _ctrl_update(C, X, OM, W, i, tau_applied):
 @_jit
 def _record(R, P, S, C, i, k, tau_cmd, f_hat, ed_hat, h_hat):
     if R.shape[2] > k:
-        R[i, 0, k] = S[i, S_QD] - S[i, S_E]
+        R[i, 0, k] = S[i, S_Q]
         R[i, 1, k], R[i, 2, k], R[i, 3, k] = S[i, S_Y], S[i, S_QD], S[i, S_E]
         R[i, 4, k], R[i, 5, k] = S[i, S_TAU_APPLIED], tau_cmd
         R[i, 6, k], R[i, 7, k], R[i, 8, k] = f_hat, ed_hat, h_hat
@@ -452,8 +454,8 @@ class MountEngine:
         qa = {j: int(m0.jnt_qposadr[i]) for j, i in self._joints.items()}
         dof = {j: int(m0.jnt_dofadr[i]) for j, i in self._joints.items()}
         self.qa, self.dof = qa, dof
-        self.I = np.array([m0.nq, m0.nv, m0.nu, qa["az_motor"], qa["el_motor"], dof["az_motor"], dof["el_motor"],
-                           uid("az"), uid("el")], dtype=np.int64)
+        self.I = np.array([m0.nq, m0.nv, m0.nu, qa["az_motor"], qa["az_flex"], qa["el_motor"], dof["az_motor"],
+                           dof["el_motor"], uid("az"), uid("el")], dtype=np.int64)
         self.A = np.array([[m._address, d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
                             d.qfrc_applied.ctypes.data, d.ctrl.ctypes.data, d.warning.lastinfo.ctypes.data]
                            for m, d in zip(self.models, self.datas)], dtype=np.uintp)
@@ -502,6 +504,7 @@ class MountEngine:
             self.S[i, S_Y_EL] = _quantise(d.qpos[self.qa["el_motor"]], self.P[i, P_ENC_Q])
             _reference(self.P, self.S, i, 0.0)
             self.S[i, S_E] = self.S[i, S_QD] - q0
+            self.S[i, S_Q], self.S[i, S_Q_LOAD] = q0, q0 + d.qpos[self.qa["az_flex"]]
         self._check_warnings(ids)
 
     def _refill(self, i: int, need: int) -> None:

@@ -31,6 +31,7 @@ Example
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -184,8 +185,16 @@ class MountParams:
 
 
 def load_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile an MJCF file (default :func:`model_path` ``("scene.xml")``) and check it is a mount model."""
-    path = Path(path) if path is not None else _default_model_path()
+    """Compile an MJCF file (default :func:`model_path` ``("scene.xml")``) and check it is a mount model.
+
+    The compiled model is cached per file (compiling takes about 20 ms, a fifth of a 20 s replay) and shared:
+    simulations read it and never write it; copy it (``copy.copy``) to change a parameter."""
+    path = Path(path).resolve() if path is not None else _default_model_path()
+    return _load_model(path, path.stat().st_mtime_ns if path.is_file() else 0)
+
+
+@functools.lru_cache(maxsize=16)
+def _load_model(path: Path, mtime_ns: int) -> mujoco.MjModel:
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:  # MuJoCo's compiler errors (e.g. negative inertia) are ValueErrors

@@ -10,6 +10,7 @@ from gymnasium.envs.mujoco import MujocoEnv
 from adrc_mj.metrics import ARCSEC
 from adrc_mj.mount import TORQUE_LIMIT, model_path
 from adrc_mj.scenarios import MountScenario, get_scenario, with_overrides
+from adrc_mj.video import QUALITIES
 
 
 def _overrides(kwargs: dict) -> dict:
@@ -83,6 +84,13 @@ class TelescopeMountEnv(MujocoEnv):
         super().__init__(str(model_path("scene.xml")), 1, spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float64),
                          render_mode=render_mode, width=width, height=height, camera_name=camera_name)
         self.action_space = spaces.Box(-1.0, 1.0, (2 if both_axes else 1,), dtype=np.float64)
+        # the video's "medium" look (shadows, no multisampling, no floor reflection): a third of the scene as
+        # authored on a CPU's Mesa; visual fields only, the physics does not read them
+        quality = QUALITIES["medium"]
+        self.model.vis.quality.shadowsize, self.model.vis.quality.offsamples = (quality["shadowsize"],
+                                                                                quality["offsamples"])
+        if not quality["reflection"]:
+            self.model.mat_reflectance[:] = 0.0
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         if camera_name not in cameras:
             raise ValueError(f"camera_name={camera_name!r} is not allowed: one of {cameras}")
@@ -133,11 +141,10 @@ class TelescopeMountEnv(MujocoEnv):
         if self.both_axes:
             self._cmd_el[0] = a[1] * self.torque_limit
         eng.step(self._cmd, self._cmd_el)
-        S, d = eng.S[0], self.data
+        S = eng.S[0]
         status = int(S[E.S_STATUS])
         e = float(S[E.S_E])
-        info = {"t": float(S[E.S_K]) * eng.Ts, "e": e, "q": float(d.qpos[eng.qa["az_motor"]]),
-                "q_load": float(d.qpos[eng.qa["az_motor"]] + d.qpos[eng.qa["az_flex"]]),
+        info = {"t": float(S[E.S_K]) * eng.Ts, "e": e, "q": float(S[E.S_Q]), "q_load": float(S[E.S_Q_LOAD]),
                 "tau_applied": float(S[E.S_TAU_APPLIED]), "tau_friction": float(S[E.S_TAU_FR]),
                 "tau_disturbance": float(S[E.S_TAU_D]), **{k: float(v[0]) for k, v in eng.costs().items()},
                 "diverged": status == E.DIVERGED}

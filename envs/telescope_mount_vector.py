@@ -118,9 +118,8 @@ class TelescopeMountVectorEnv(VectorEnv):
     def _info(self, stepping) -> dict:
         E, eng = self._e, self.engine
         S = eng.S
-        qpos = np.array([d.qpos for d in eng.datas])
-        info = {"t": S[:, E.S_K] * eng.Ts, "e": S[:, E.S_E].copy(), "q": qpos[:, eng.qa["az_motor"]],
-                "q_load": qpos[:, eng.qa["az_motor"]] + qpos[:, eng.qa["az_flex"]],
+        info = {"t": S[:, E.S_K] * eng.Ts, "e": S[:, E.S_E].copy(), "q": S[:, E.S_Q].copy(),
+                "q_load": S[:, E.S_Q_LOAD].copy(),
                 "tau_applied": S[:, E.S_TAU_APPLIED].copy(), "tau_friction": S[:, E.S_TAU_FR].copy(),
                 "tau_disturbance": S[:, E.S_TAU_D].copy(), **eng.costs(), "diverged": S[:, E.S_STATUS] == E.DIVERGED}
         for key in _INFO:

@@ -1,59 +1,69 @@
-"""Env throughput: steps per second of adrc_mj/TelescopeMount-v0, single and vectorised, beside gymnasium's own
-InvertedPendulum-v5 measured in the same run, and the ADRC policy's cost per step.
+"""Env throughput, measured in one run: the native vector env with a batched ADRC policy beside its floor (bare
+``mujoco.batch`` stepping of the same simulations, same substeps, no control) and beside gymnasium's
+``SyncVectorEnv`` over copies of the single env; and the single env's ``rgb_array`` frame.
 
-    python scripts/bench_env.py [--steps 5000] [--num-envs 2]
+    python scripts/bench_env.py [--num-envs 64] [--steps 2000] [--frames 20]
 """
 import argparse
 import time
 
 import gymnasium as gym
+import mujoco
 import numpy as np
+from mujoco import batch as mjbatch
 
 import adrc_mj  # noqa: F401  (registers the env)
 from adrc_mj import ADRCPolicy
+from adrc_mj.mount import load_model
+
+ENV_ID = "adrc_mj/TelescopeMount-v0"
 
 
-def steps_per_second(env, steps, policy=None):
-    obs, _ = env.reset(seed=0)
-    action = np.zeros(env.action_space.shape)
+def env_steps_per_second(envs, n: int, steps: int) -> float:
+    policy = ADRCPolicy("reso", 80.0, n=n)
+    obs, _ = envs.reset(seed=0)
     t0 = time.perf_counter()
     for _ in range(steps):
-        if policy is not None:
-            action = policy(obs)
-        obs, _, terminated, truncated, _ = env.step(action)
-        if np.any(terminated) or np.any(truncated):
-            obs, _ = env.reset()
-    return steps / (time.perf_counter() - t0)
+        obs, *_ = envs.step(policy(obs))
+    return steps * n / (time.perf_counter() - t0)
+
+
+def floor_steps_per_second(n: int, steps: int) -> float:
+    model = load_model()
+    b = mjbatch.Batch(model, nsim=n)
+    nsub = int(round(1e-3 / model.opt.timestep))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        b.step(nstep=nsub)
+    return steps * n / (time.perf_counter() - t0)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=5000)
-    parser.add_argument("--num-envs", type=int, default=2)
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--steps", type=int, default=2000, help="vector steps per timing (default 2000)")
+    parser.add_argument("--frames", type=int, default=20, help="rendered frames (default 20)")
     args = parser.parse_args()
-    rows = []
-    for name in ("InvertedPendulum-v5", "adrc_mj/TelescopeMount-v0"):
-        env = gym.make(name)
-        single = steps_per_second(env, args.steps)
-        env.close()
-        vec = {}
-        for mode in ("sync", "async"):
-            envs = gym.make_vec(name, num_envs=args.num_envs, vectorization_mode=mode)
-            vec[mode] = steps_per_second(envs, args.steps // args.num_envs) * args.num_envs
-            envs.close()
-        rows.append((name, single, vec))
-    mount = gym.make("adrc_mj/TelescopeMount-v0")
-    with_policy = steps_per_second(mount, args.steps, ADRCPolicy("reso", 80.0))
-    (_, pend, pend_vec), (_, ours, ours_vec) = rows
-    print(f"{'env':28s} {'single':>10s} {'sync x' + str(args.num_envs):>12s} {'async x' + str(args.num_envs):>12s}"
-          "   (env steps per second)")
-    for name, single, vec in rows:
-        print(f"{name:28s} {single:10.0f} {vec['sync']:12.0f} {vec['async']:12.0f}")
-    print(f"ratio TelescopeMount / InvertedPendulum: single {ours / pend:.2f}, "
-          f"sync {ours_vec['sync'] / pend_vec['sync']:.2f}, "
-          f"async {ours_vec['async'] / pend_vec['async']:.2f}")
-    print(f"TelescopeMount with the ADRCPolicy (RESO) in the loop: {with_policy:.0f} steps/s "
-          f"({with_policy / 1000:.1f}x real time at 1 kHz)")
+    n = args.num_envs
+    native = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    env_steps_per_second(native, n, 10)  # compile or load the cache outside the timing
+    ours = env_steps_per_second(native, n, args.steps)
+    floor = floor_steps_per_second(n, args.steps)
+    sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync")
+    theirs = env_steps_per_second(sync, n, max(args.steps // 10, 20))
+    env = gym.make(ENV_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.render()
+    t0 = time.perf_counter()
+    for _ in range(args.frames):
+        env.step(np.zeros(1))
+        frame = env.render()
+    ms = (time.perf_counter() - t0) / args.frames * 1e3
+    print(f"{n} envs, env steps per second (one env step = one 1 ms control period; MuJoCo {mujoco.__version__}):")
+    print(f"  floor: mujoco.batch, no control         {floor:10.0f}")
+    print(f"  native vector env + batched ADRCPolicy  {ours:10.0f}   {floor / ours:.2f}x the floor's time")
+    print(f"  SyncVectorEnv + batched ADRCPolicy      {theirs:10.0f}   native is {ours / theirs:.1f}x faster")
+    print(f"single env rgb_array frame {frame.shape[1]}x{frame.shape[0]}: {ms:.1f} ms")
 
 
 if __name__ == "__main__":
