@@ -82,20 +82,20 @@ def _void(typingctx, addr):
 
 
 # ---------------------------------------------------------------------------------------------- row layouts
-# Plant parameters, one row per simulation: period, substep, substeps, actuator limit and current loop,
-# disturbance, the azimuth and elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation
+# Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
+# computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation
 # hold, reference, cost window, divergence limit.
-(P_TS, P_H, P_NSUB, P_LIM, P_LAG_A, P_LAG_B, P_D_AMP, P_D_W, P_D_PHASE,
+(P_TS, P_H, P_NSUB, P_LIM, P_TAU_I, P_DELAY, P_D_AMP, P_D_W, P_D_PHASE, P_D_LOAD,
  P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
  P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
  P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
- P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(37)
-# Plant state: time, period count, bristles, current loop, encoder readings, the period's torques (means over its
+ P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(38)
+# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder readings, the period's torques (means over its
 # substeps), the reference at the end of the period, true error, motor and load azimuth, running costs, status,
 # noise read index.
-(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
+(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
  S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U, S_N_COST,
- S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(29)
+ S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(30)
 # Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat; then its state:
 # period count, pending measurement, estimates, h_m_hat, the model's bristle, status.
 (C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS, C_F_ON, C_F_FC, C_F_DF, C_F_IVS, C_F_S0, C_F_S1, C_F_S2,
@@ -120,7 +120,7 @@ CHUNK = 1000
 # address columns of one simulation (``A``): model, data, qpos, qvel, qfrc_applied, ctrl, warning counters
 _A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_QFRC, _A_CTRL, _A_WARN = range(7)
 # model indices shared by all simulations (``I``): sizes, then qpos/dof/actuator addresses
-_I_NQ, _I_NV, _I_NU, _I_QA_AZ, _I_QA_AZF, _I_QA_EL, _I_DOF_AZ, _I_DOF_EL, _I_U_AZ, _I_U_EL = range(10)
+_I_NQ, _I_NV, _I_NU, _I_QA_AZ, _I_QA_AZF, _I_QA_EL, _I_DOF_AZ, _I_DOF_AZF, _I_DOF_EL, _I_U_AZ, _I_U_EL = range(11)
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 _lugre = _jit(lugre_update)
@@ -137,6 +137,18 @@ def _measure(P, i, q, noise):
     if P[i, P_ENC_SA] != 0.0:
         q = q + P[i, P_ENC_SA] * math.sin(P[i, P_ENC_SK] * q)
     return _quantise(q + noise, P[i, P_ENC_Q])
+
+
+@_jit
+def _lag_segment(lag, v, dt, tau_i):
+    """The current loop ``tau' = (v - tau) / tau_i`` over ``dt`` with ``v`` held, exactly: ``(tau+, integral)``
+    (``tau_i = 0``: the torque follows the command at once)."""
+    if dt <= 0.0:
+        return lag, 0.0
+    if tau_i <= 0.0:
+        return v, v * dt
+    a = math.exp(-dt / tau_i)
+    return v + (lag - v) * a, v * dt + (lag - v) * tau_i * (1.0 - a)
 
 
 @_jit
@@ -174,14 +186,18 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     else:
         tau_el = 0.0
     ctrl[I[_I_U_EL]] = tau_el
-    h, lag_a, lag_b = P[i, P_H], P[i, P_LAG_A], P[i, P_LAG_B]
-    amp, w, phase = P[i, P_D_AMP], P[i, P_D_W], P[i, P_D_PHASE]
-    lag, t, z_az, z_el = S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL]
+    h, tau_i, delay = P[i, P_H], P[i, P_TAU_I], P[i, P_DELAY]
+    amp, w, phase, load = P[i, P_D_AMP], P[i, P_D_W], P[i, P_D_PHASE], P[i, P_D_LOAD]
+    lag, t, z_az, z_el, u_prev = S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV]
     sum_ta = sum_fr = sum_d = 0.0
     n = int(P[i, P_NSUB])
-    for _ in range(n):
-        ta = u + (lag - u) * lag_b  # mean motor torque over the substep (exact first-order lag)
-        lag = u + (lag - u) * lag_a
+    for j in range(n):
+        # the computation delay holds the last command until delay s into the period; the current loop lags
+        # whatever is held: the motor torque of the substep is its mean, exact
+        held = min(max(delay - j * h, 0.0), h)
+        lag, area_prev = _lag_segment(lag, u_prev, held, tau_i)
+        lag, area = _lag_segment(lag, u, h - held, tau_i)
+        ta = (area_prev + area) / h
         dist = amp * math.sin(w * t + phase)
         fr = 0.0
         if P[i, P_FA_ON] != 0.0:
@@ -193,13 +209,14 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
                                 P[i, P_FE_S1], P[i, P_FE_S2])
             qfrc[de] = -F
         ctrl[I[_I_U_AZ]] = ta
-        qfrc[da] = dist + fr
+        qfrc[da] = dist + fr  # a torque on the fork acts on both hinges of the axis (they share it)
+        qfrc[I[_I_DOF_AZF]] = load * dist
         _mj_step(m, d)
         t += h
         sum_ta += ta
         sum_fr += fr
         sum_d += dist
-    S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL] = lag, t, z_az, z_el
+    S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV] = lag, t, z_az, z_el, u
     S[i, S_TAU_CMD], S[i, S_TAU_SAT], S[i, S_TAU_EL] = cmd, u, tau_el
     S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D] = sum_ta / n, sum_fr / n, sum_d / n
 
@@ -352,11 +369,9 @@ def plant_row(scn, h: float) -> np.ndarray:
     if not (n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)):
         raise ValueError(f"control period Ts={mp.Ts!r} s must be a positive integer multiple of the model timestep "
                          f"{h!r} s (Ts/timestep = {ratio!r})")
-    lag_a = math.exp(-h / mp.tau_i) if mp.tau_i > 0.0 else 0.0  # tau+ = u + (tau - u) a over a substep
-    lag_b = mp.tau_i * (1.0 - lag_a) / h  # and its mean over the substep u + (tau - u) b
     dist, enc, hold = mp.disturbance, mp.encoder, mp.el_hold
-    row = [mp.Ts, h, n, mp.torque_limit, lag_a, lag_b, dist.amplitude if dist.enabled else 0.0, dist.omega,
-           dist.phase, *_lugre_row(mp.friction_az), *_lugre_row(mp.friction_el),
+    row = [mp.Ts, h, n, mp.torque_limit, mp.tau_i, mp.delay, dist.amplitude if dist.enabled else 0.0, dist.omega,
+           dist.phase, dist.load_share, *_lugre_row(mp.friction_az), *_lugre_row(mp.friction_el),
            enc.quantum, enc.subdiv_amplitude, 2.0 * math.pi / enc.subdiv_period, enc.noise_std, float(enc.delay),
            float(hold.enabled), hold.kp, hold.kd, hold.q_ref,
            scn.reference.amplitude, scn.reference.omega, scn.t_from, scn.divergence_limit]
@@ -412,20 +427,27 @@ class MountEngine:
     ----------
     scenarios : sequence of :class:`~adrc_mj.scenarios.MountScenario`, one per simulation; their ``mount.Ts``
         must be equal.
-    model : the ``MjModel`` every simulation runs (default: ``models/scene.xml``), or one per simulation.
+    model : the ``MjModel`` every simulation runs, or one per simulation (default: ``models/scene.xml`` with each
+        scenario's ``mount.axis``).
     datas : existing ``MjData`` to step (one per simulation; the gymnasium env passes its own), else made here.
     record : number of control periods to keep full traces for (0: costs only).
     stop_on_divergence : stop a simulation once its true error passes the scenario's divergence limit.
     """
 
     def __init__(self, scenarios, model=None, datas=None, record: int = 0, stop_on_divergence: bool = True):
-        from .mount import load_model, validate_model
+        from .mount import apply_axis, load_model, model_for, validate_model
 
         self.scenarios = list(scenarios)
         n = len(self.scenarios)
         if n == 0:
             raise ValueError("a MountEngine needs at least one scenario")
-        models = model if isinstance(model, (list, tuple)) else [model if model is not None else load_model()] * n
+        if model is None:
+            models = [model_for(s.mount) for s in self.scenarios]
+        else:
+            models = list(model) if isinstance(model, (list, tuple)) else [model] * n
+            for m, s in zip(models, self.scenarios):  # a model of the caller's (the env's own): written in place
+                if s.mount.axis is not None:
+                    apply_axis(m, s.mount.axis, load_model())
         if len(models) != n:
             raise ValueError(f"{len(models)} models for {n} simulations: give one model or one per simulation")
         for m in {id(m): m for m in models}.values():
@@ -455,7 +477,7 @@ class MountEngine:
         dof = {j: int(m0.jnt_dofadr[i]) for j, i in self._joints.items()}
         self.qa, self.dof = qa, dof
         self.I = np.array([m0.nq, m0.nv, m0.nu, qa["az_motor"], qa["az_flex"], qa["el_motor"], dof["az_motor"],
-                           dof["el_motor"], uid("az"), uid("el")], dtype=np.int64)
+                           dof["az_flex"], dof["el_motor"], uid("az"), uid("el")], dtype=np.int64)
         self.A = np.array([[m._address, d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
                             d.qfrc_applied.ctypes.data, d.ctrl.ctypes.data, d.warning.lastinfo.ctypes.data]
                            for m, d in zip(self.models, self.datas)], dtype=np.uintp)

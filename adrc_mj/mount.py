@@ -31,6 +31,7 @@ Example
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from dataclasses import dataclass, field
@@ -42,7 +43,8 @@ import numpy as np
 from .friction import LuGreParams
 from .validation import check
 
-__all__ = ["TORQUE_LIMIT", "model_path", "load_model", "validate_model", "DisturbanceParams", "EncoderParams", "ElevationHold", "MountParams", "Mount",
+__all__ = ["TORQUE_LIMIT", "model_path", "load_model", "model_for", "validate_model", "AxisParams",
+           "DisturbanceParams", "EncoderParams", "ElevationHold", "MountParams", "Mount",
            "ELEVATION_FRICTION", "ENCODER_QUANTUM"]
 
 #: The azimuth actuator's torque limit (N m) wherever one must be finite (the env's normalised action, the
@@ -80,21 +82,24 @@ def _check(cond: bool, msg: str) -> None:
 
 @dataclass(frozen=True)
 class DisturbanceParams:
-    """External torque on the azimuth motor side, ``amplitude * sin(omega * t + phase)`` (N m).
+    """External torque ``amplitude * sin(omega * t + phase)`` (N m) on the azimuth motor; ``load_share`` of it
+    acts on the load (fork and tube) instead, past the compliance (0: all on the motor, 1: all on the load).
 
-    Defaults: 0.2 N m at 46.9 rad/s, the oscillation seen in the paper's experiment (source unknown;
-    the amplitude is an estimate).
+    Defaults: 0.2 N m at 46.9 rad/s on the motor side, the oscillation seen in the paper's experiment (source
+    unknown; the amplitude is an estimate).
     """
 
     enabled: bool = True
     amplitude: float = 0.2
     omega: float = 46.9
     phase: float = 0.0
+    load_share: float = 0.0
 
     def __post_init__(self) -> None:
         check(self, "amplitude", 0)
         check(self, "omega")
         check(self, "phase")
+        check(self, "load_share", 0, 1)
 
 
 @dataclass(frozen=True)
@@ -149,6 +154,31 @@ class ElevationHold:
 
 
 @dataclass(frozen=True)
+class AxisParams:
+    """The vertical axis as a two-mass system, written into the model over the MJCF's values.
+
+    * ``J``: total inertia about the vertical axis, tube at zenith (kg m^2); the controller's J_hat stays 30.
+    * ``load_share``: the load's part of it (fork and tube, past the compliance), ``J_load = load_share J``.
+    * ``mode``: the free mode (rad/s), ``mode^2 = k (J_rotor + J_load) / (J_rotor J_load)``, which sets the
+      compliance's stiffness ``k``.
+    * ``zeta``: its damping ratio, ``c = 2 zeta sqrt(k J_rotor J_load / J)``.
+
+    The MJCF as authored is J = 30.0, load_share = 0.2, mode = 75, zeta = 0.03 (``MountParams.axis = None``).
+    """
+
+    J: float = 30.0
+    load_share: float = 0.2
+    mode: float = 75.0
+    zeta: float = 0.03
+
+    def __post_init__(self) -> None:
+        check(self, "J", 0, strict=True)
+        check(self, "load_share", 0.14, 0.95)  # the fork's own parts carry 4.03 kg m^2 of the load at J = 30
+        check(self, "mode", 0, strict=True)
+        check(self, "zeta", 0)
+
+
+@dataclass(frozen=True)
 class MountParams:
     """Every switch of the mount simulation.
 
@@ -158,8 +188,11 @@ class MountParams:
     encoder : :class:`EncoderParams`.
     tau_i : current-loop time constant (s) of a first-order lag between the (saturated) command and the
         motor torque; 0 (default) = off, 3e-4 = the estimated loop.
+    delay : computation delay (s, 0 to Ts): each command reaches the current loop ``delay`` after its sample,
+        the previous one held until then; 0 (default) = off.
     torque_limit : saturation of the azimuth torque command (N m), inf (default) = off, e.g. 50.
     el_hold : :class:`ElevationHold`.
+    axis : :class:`AxisParams` written into the model, or None (default) for the MJCF as authored.
     """
 
     Ts: float = 1e-3
@@ -168,18 +201,21 @@ class MountParams:
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     encoder: EncoderParams = field(default_factory=EncoderParams)
     tau_i: float = 0.0
+    delay: float = 0.0
     torque_limit: float = math.inf
     el_hold: ElevationHold = field(default_factory=ElevationHold)
+    axis: AxisParams | None = None
 
     def __post_init__(self) -> None:
         check(self, "Ts", 0, strict=True)  # a multiple of the model timestep: checked by Mount
         check(self, "tau_i", 0)
+        check(self, "delay", 0, self.Ts)
         check(self, "torque_limit", 0, strict=True, allow_inf=True)
         for n, cls in (("friction_az", LuGreParams), ("friction_el", LuGreParams),
                        ("disturbance", DisturbanceParams), ("encoder", EncoderParams),
-                       ("el_hold", ElevationHold)):
+                       ("el_hold", ElevationHold), ("axis", AxisParams)):
             v = getattr(self, n)
-            if v is None and n.startswith("friction"):
+            if v is None and (n.startswith("friction") or n == "axis"):
                 continue
             _check(isinstance(v, cls), f"MountParams.{n} must be a {cls.__name__}, got {type(v).__name__}")
 
@@ -201,6 +237,46 @@ def _load_model(path: Path, mtime_ns: int) -> mujoco.MjModel:
         raise ValueError(f"invalid mount model {path}: {exc}") from exc
     validate_model(model, path)
     return model
+
+
+def model_for(params: MountParams, path: str | Path | None = None) -> mujoco.MjModel:
+    """The model of a simulation with ``params``: the MJCF (cached), with ``params.axis`` written into a copy."""
+    base = load_model(path)
+    if params.axis is None:
+        return base
+    return _axis_model(base, params.axis)
+
+
+@functools.lru_cache(maxsize=256)
+def _axis_model(base: mujoco.MjModel, axis: AxisParams) -> mujoco.MjModel:
+    model = copy.copy(base)
+    apply_axis(model, axis, base)
+    return model
+
+
+def apply_axis(model: mujoco.MjModel, axis: AxisParams, base: mujoco.MjModel) -> None:
+    """Write ``axis`` into ``model`` (a copy of ``base``): the rotor's and the fork's vertical inertias and the
+    compliance's stiffness and damping. Inertias are measured on ``base`` with ``mj_fullM`` (tube at zenith)."""
+    d = mujoco.MjData(base)
+    mujoco.mj_resetDataKeyframe(base, d, 0) if base.nkey else mujoco.mj_resetData(base, d)
+    mujoco.mj_forward(base, d)
+    M = np.zeros((base.nv, base.nv))
+    mujoco.mj_fullM(base, d, M)
+    jnt = {j: mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ("az_motor", "az_flex")}
+    i_m, i_f = int(base.jnt_dofadr[jnt["az_motor"]]), int(base.jnt_dofadr[jnt["az_flex"]])
+    J_load_now, J_all_now = M[i_f, i_f], M[i_m, i_m]
+    J_load = axis.load_share * axis.J
+    J_rotor = axis.J - J_load
+    rotor = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, "az_rotor")
+    fork = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, "fork")
+    model.body_inertia[rotor, 2] = base.body_inertia[rotor, 2] + J_rotor - (J_all_now - J_load_now)
+    izz = base.body_inertia[fork, 2] + J_load - J_load_now
+    _check(izz > 0.0, f"axis.load_share={axis.load_share!r} at J={axis.J!r} leaves the fork no inertia of its own")
+    model.body_inertia[fork, 2] = izz
+    model.body_inertia[fork, :2] = np.maximum(base.body_inertia[fork, :2], 0.5 * izz)  # a physical body
+    k = axis.mode**2 * J_rotor * J_load / axis.J
+    model.jnt_stiffness[jnt["az_flex"]] = k
+    model.dof_damping[i_f] = 2.0 * axis.zeta * math.sqrt(k * J_rotor * J_load / axis.J)
 
 
 def validate_model(m: mujoco.MjModel, name="<given MjModel>") -> None:

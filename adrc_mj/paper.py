@@ -28,7 +28,7 @@ TABLES = {
         "am-eso5": (450.0, 2.62, 7.03),
         "am-reso": (450.0, 1.56, 4.77)}},
 }
-SCENARIO_TABLE = {"sim-clean": 1, "sim-noisy": 2, "mount": 3}
+SCENARIO_TABLE = {"sim-clean": 1, "sim-noisy": 2, "mount": 3, "mount-estimated": 3}
 
 
 def paper_omega(observer: str, scenario: str) -> float:

@@ -63,7 +63,7 @@ def replay_scenario(scenario="mount", overrides: dict | None = None) -> MountSce
 def make_policy(scn: MountScenario, observer: str, omega_o: float, torque_limit: float) -> ADRCPolicy:
     """The controller of the replay: ``scn``'s gains, friction model and omega_r, at the mount's period."""
     return ADRCPolicy(observer, omega_o, omega_r=scn.observer.omega_r, Ts=scn.mount.Ts, controller=scn.controller,
-                      friction=scn.mount.friction_az if scn.model_friction else None,
+                      friction=(scn.friction_model or scn.mount.friction_az) if scn.model_friction else None,
                       friction_scale=scn.friction_scale, torque_limit=torque_limit)
 
 
@@ -77,10 +77,10 @@ def _check_run(run, k: int) -> dict:
     if not isinstance(run, dict):
         raise ValueError(f"runs[{k}] = {run!r} is not allowed: a dict with keys observer, omega_o and optional "
                          f"overrides, seed")
-    unknown = set(run) - {"observer", "omega_o", "overrides", "seed"}
+    unknown = set(run) - {"observer", "omega_o", "overrides", "seed", "scenario", "record"}
     if unknown or "observer" not in run or "omega_o" not in run:
-        raise ValueError(f"runs[{k}] = {run!r}: keys observer and omega_o are required, overrides and seed "
-                         f"optional" + (f"; unknown {sorted(unknown)}" if unknown else ""))
+        raise ValueError(f"runs[{k}] = {run!r}: keys observer and omega_o are required, overrides, seed, "
+                         f"scenario and record optional" + (f"; unknown {sorted(unknown)}" if unknown else ""))
     parse_name(run["observer"])
     w, seed = run["omega_o"], run.get("seed", 0)
     if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not (
@@ -91,14 +91,20 @@ def _check_run(run, k: int) -> dict:
     overrides = run.get("overrides") or {}
     if not isinstance(overrides, dict):
         raise ValueError(f"runs[{k}]: overrides={overrides!r} is not allowed: a dict of dotted keys")
-    return {"observer": run["observer"], "omega_o": float(w), "overrides": dict(overrides), "seed": int(seed)}
+    out = {"observer": run["observer"], "omega_o": float(w), "overrides": dict(overrides), "seed": int(seed)}
+    if "scenario" in run:
+        out["scenario"] = run["scenario"]
+    if run.get("record"):
+        out["record"] = True
+    return out
 
 
 def replay_many(runs, nthread: int | None = None, record: bool = False, scenario="mount", progress=None,
                 allow_large: bool = False) -> list[ReplayResult]:
     """Replay every run of ``runs`` (dicts with ``observer``, ``omega_o``, optional ``overrides``, the mount's
-    dotted keys, and ``seed``) as one compiled batch on ``nthread`` threads (None: one per core); the results come
-    in the same order. Each simulation gets bit for bit what it gets alone.
+    dotted keys, ``seed``, ``scenario``, a name or :class:`MountScenario` in place of the ``scenario`` argument,
+    and ``record``, a trace for this run alone) as one compiled batch on ``nthread`` threads (None: one per core);
+    the results come in the same order. Each simulation gets bit for bit what it gets alone.
 
     A run whose observer is unstable has status ``unstable``; one that loses the reference, ``diverged``; one that
     MuJoCo reset, ``failed``: their ``costs`` are None. ``progress(n)`` is called with the control periods done.
@@ -110,33 +116,34 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
         raise ValueError("runs must be a list of dicts, got one dict: wrap it in a list")
     runs = [_check_run(r, k) for k, r in enumerate(runs)]
     results: list[ReplayResult | None] = [None] * len(runs)
-    groups: dict = {}  # one batch per (Ts, periods): the engine steps its simulations in lockstep
+    groups: dict = {}  # one batch per (Ts, periods, trace): the engine steps its simulations in lockstep
     for k, run in enumerate(runs):
-        scn = replay_scenario(scenario, run["overrides"])
+        scn = replay_scenario(run.get("scenario", scenario), run["overrides"])
         try:
             policy = make_policy(scn, run["observer"], run["omega_o"], scn.mount.torque_limit)
         except Unstable as err:
             results[k] = ReplayResult(run, "unstable", error=str(err))
             continue
         periods = int(round(scn.T / scn.mount.Ts))
-        groups.setdefault((scn.mount.Ts, periods), []).append((k, scn, policy))
-    _check_size(groups, record, allow_large)
+        trace = bool(record or run.get("record"))
+        groups.setdefault((scn.mount.Ts, periods, trace), []).append((k, scn, policy))
+    _check_size(groups, allow_large)
     engine.set_threads(nthread)
-    for (Ts, periods), members in groups.items():
-        eng = engine.MountEngine([scn for _, scn, _ in members], record=periods if record else 0)
+    for (Ts, periods, trace), members in groups.items():
+        eng = engine.MountEngine([scn for _, scn, _ in members], record=periods if trace else 0)
         eng.reset(seeds=[noise_seed(runs[k]["seed"]) for k, _, _ in members])
         eng.run(ADRCPolicy.stack([p for _, _, p in members]).rows, periods, progress)
         t = np.arange(1, periods + 1) * Ts
         for i, (k, _, _) in enumerate(members):
-            results[k] = _result(eng, i, runs[k], t if record else None)
+            results[k] = _result(eng, i, runs[k], t if trace else None)
     return results
 
 
-def _check_size(groups: dict, record: bool, allow_large: bool) -> None:
+def _check_size(groups: dict, allow_large: bool) -> None:
     from .engine import SIGNALS
 
-    total = sum(len(m) * periods for (_, periods), m in groups.items())
-    trace = sum(len(m) * periods * len(SIGNALS) * 8 for (_, periods), m in groups.items()) if record else 0
+    total = sum(len(m) * periods for (_, periods, _), m in groups.items())
+    trace = sum(len(m) * periods * len(SIGNALS) * 8 for (_, periods, tr), m in groups.items() if tr)
     if allow_large:
         return
     if total > MAX_PERIODS:

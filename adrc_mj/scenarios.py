@@ -16,7 +16,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from .controller import Controller
-from .mount import MountParams
+from .friction import LuGreParams
+from .mount import AxisParams, MountParams
 from .validation import check
 
 
@@ -132,8 +133,9 @@ class MountScenario:
     then does nearly all the work, and the loop leans on ``h_m_hat``: the README's table shows a 10 % friction-model
     error costing 13-27x in J_e, where ``kp = 100, kd = 20`` tolerates it. The controller switches on at
     ``t_on = 0``: the run starts at rest on the reference, so there is no initial error to cause peaking.
-    ``h_m_hat`` is the controller's LuGre model on the estimated velocity, scaled by ``friction_scale``.
-    Costs are taken over ``t >= t_from`` as in the paper's plots.
+    ``h_m_hat`` is the controller's LuGre model (``friction_model``; None: the plant's own ``mount.friction_az``)
+    on the estimated velocity, scaled by ``friction_scale``. Costs are taken over ``t >= t_from`` as in the
+    paper's plots.
     """
 
     name: str = "mount"
@@ -145,6 +147,7 @@ class MountScenario:
     model_friction: bool = True
     friction_scale: float = 1.0
     mount: MountParams = field(default_factory=MountParams)
+    friction_model: LuGreParams | None = None
 
     def __post_init__(self):
         check(self, "T", 0, strict=True)
@@ -157,12 +160,156 @@ class MountScenario:
         return max(10.0 * abs(self.reference.amplitude), 1e-3)
 
 
+@dataclass(frozen=True)
+class Unknown:
+    """One parameter of the experiment that the paper does not give: its nominal value, physical bounds, the
+    prior's width (in the fitted coordinate: log for ``log=True``, else the value itself) and why."""
+
+    nominal: float
+    low: float
+    high: float
+    prior: float
+    log: bool
+    reason: str
+
+
+#: Every parameter of the experiment's replay that the paper does not give (issue 10), with its bounds and prior.
+UNKNOWNS = {
+    "J": Unknown(30.0, 27.0, 33.0, 0.05, True,
+                 "total vertical inertia (kg m^2): the authors identified J_hat = 30; an identification of a large "
+                 "mount is good to about 10 %"),
+    "load_share": Unknown(0.2, 0.14, 0.6, 0.5, True,
+                          "share of the inertia past the compliance (fork and tube): at least the fork's own parts "
+                          "(0.14 of 30); a direct-drive rotor and turntable usually carry most of a fork mount's "
+                          "azimuth inertia"),
+    "mode": Unknown(75.0, 40.0, 150.0, 0.5, True,
+                    "free (two-mass) mode of the vertical axis (rad/s): 6-24 Hz brackets 0.5 m class fork mounts; "
+                    "the paper's 75 rad/s is a closed-loop error peak, not this mode"),
+    "zeta": Unknown(0.03, 0.005, 0.2, 1.0, True,
+                    "damping ratio of that mode: 0.5-5 % is usual for bolted steel structures, up to 20 % with "
+                    "bearing and cable damping"),
+    "dist_amplitude": Unknown(0.2, 0.02, 2.0, 1.0, True,
+                              "amplitude of the 46.9 rad/s disturbance (N m): its source is unknown; 1-100 % of "
+                              "the Coulomb friction torque"),
+    "dist_load_share": Unknown(0.0, 0.0, 1.0, 0.5, False,
+                               "share of the disturbance that acts on the load (past the compliance) rather than "
+                               "on the motor: 0 for motor torque ripple, 1 for wind or tube-mounted machinery"),
+    "noise_std": Unknown(0.0, 0.0, 5e-8, 2.5e-8, False,
+                         "encoder noise (rad RMS): the paper found the experiment consistent with noise-free "
+                         "simulation; a 32-bit encoder's quantum is 1.5e-9 rad, interpolation noise rarely tops "
+                         "5e-8"),
+    "delay": Unknown(0.0, 0.0, 1.0, 0.5, False,
+                     "computation delay as a fraction of the 1 ms sample: 0 for a command applied at once, 1 for a "
+                     "full sample of computation and communication"),
+    "tau_i": Unknown(0.0, 0.0, 1e-3, 5e-4, False,
+                     "current-loop time constant (s): the paper calls the current loop much faster than the "
+                     "mechanics and neglects it; a PI current loop of a large torque motor closes within 1 ms"),
+    "friction_level": Unknown(1.0, 0.7, 1.4, 0.15, True,
+                              "the mount's Coulomb, static and bristle friction relative to the controller's LuGre "
+                              "model: a model identified on another day is good to about 20 %"),
+    "friction_viscous": Unknown(1.0, 0.3, 3.0, 0.5, True,
+                                "the mount's viscous friction relative to the model's s2: at 3.6e-4 rad/s it is "
+                                "hard to identify, so a factor of 3 either way"),
+    "kp": Unknown(4.0, 1.0, 400.0, 1.5, True,
+                  "the experiment's kp (unpublished): error poles from 1 to 20 rad/s, below the 46.9 rad/s "
+                  "disturbance and the observers; nominal the paper's simulation value"),
+    "kd": Unknown(4.0, 1.0, 40.0, 1.0, True,
+                  "the experiment's kd (unpublished), same reasoning; nominal the paper's simulation value"),
+}
+
+
+@dataclass(frozen=True)
+class MountUnknowns:
+    """Values of :data:`UNKNOWNS` (defaults: the nominal values); :meth:`scenario` writes them into the
+    hand-estimated mount. The controller keeps the nominal LuGre model; the plant's friction is that model
+    perturbed by ``friction_level`` and ``friction_viscous``."""
+
+    J: float = UNKNOWNS["J"].nominal
+    load_share: float = UNKNOWNS["load_share"].nominal
+    mode: float = UNKNOWNS["mode"].nominal
+    zeta: float = UNKNOWNS["zeta"].nominal
+    dist_amplitude: float = UNKNOWNS["dist_amplitude"].nominal
+    dist_load_share: float = UNKNOWNS["dist_load_share"].nominal
+    noise_std: float = UNKNOWNS["noise_std"].nominal
+    delay: float = UNKNOWNS["delay"].nominal
+    tau_i: float = UNKNOWNS["tau_i"].nominal
+    friction_level: float = UNKNOWNS["friction_level"].nominal
+    friction_viscous: float = UNKNOWNS["friction_viscous"].nominal
+    kp: float = UNKNOWNS["kp"].nominal
+    kd: float = UNKNOWNS["kd"].nominal
+
+    def __post_init__(self):
+        for name, u in UNKNOWNS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not u.low <= value <= u.high:
+                raise ValueError(f"unknown {name}={value!r} is not allowed: within its physical bounds "
+                                 f"[{u.low:g}, {u.high:g}] ({u.reason})")
+
+    def scenario(self, base: "MountScenario | None" = None) -> "MountScenario":
+        """``base`` (default: the hand-estimated mount) with these values."""
+        base = base if base is not None else SCENARIOS["mount-estimated"]
+        model = base.friction_model or base.mount.friction_az
+        plant = dataclasses.replace(model, Fc=model.Fc * self.friction_level, Fs=model.Fs * self.friction_level,
+                                    s0=model.s0 * self.friction_level, s1=model.s1 * self.friction_level,
+                                    s2=model.s2 * self.friction_viscous)
+        m = base.mount
+        mount = dataclasses.replace(
+            m, axis=AxisParams(J=self.J, load_share=self.load_share, mode=self.mode, zeta=self.zeta),
+            disturbance=dataclasses.replace(m.disturbance, amplitude=self.dist_amplitude,
+                                            load_share=self.dist_load_share),
+            encoder=dataclasses.replace(m.encoder, noise_std=self.noise_std), delay=self.delay * m.Ts,
+            tau_i=self.tau_i, friction_az=plant)
+        return dataclasses.replace(base, mount=mount, friction_model=model,
+                                   controller=dataclasses.replace(base.controller, kp=self.kp, kd=self.kd))
+
+    def vector(self) -> "np.ndarray":
+        """The values in the fitted coordinates (log where :data:`UNKNOWNS` says so), in :data:`UNKNOWNS` order."""
+        import numpy as np
+
+        return np.array([math.log(getattr(self, n)) if u.log else getattr(self, n) for n, u in UNKNOWNS.items()])
+
+    @classmethod
+    def from_vector(cls, x) -> "MountUnknowns":
+        return cls(**{n: float(math.exp(v) if u.log else v) for (n, u), v in zip(UNKNOWNS.items(), x)})
+
+
 SCENARIOS = {
     "sim-clean": LinearScenario(),
     "sim-noisy": LinearScenario(name="sim-noisy", noise=Noise(variance=1e-8, hold=0.01)),
     "sim-noisy-printed": LinearScenario(name="sim-noisy-printed", noise=Noise(variance=1e-5, hold=1e-3)),
-    "mount": MountScenario(),
+    "mount-estimated": MountScenario(name="mount-estimated"),
 }
+
+
+def load_identified(path) -> MountScenario:
+    """The mount scenario of an identification file (``adrc-mj identify --out``; ``models/identified.json`` is the
+    committed fit): the hand-estimated mount with the file's ``unknowns``."""
+    import json
+    from pathlib import Path
+
+    try:
+        data = json.loads(Path(path).read_text())
+        values = data["unknowns"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{path}: not an identification file with an 'unknowns' table ({err})") from None
+    if not isinstance(values, dict) or set(values) - set(UNKNOWNS):
+        raise ValueError(f"{path}: 'unknowns' must map names of {', '.join(UNKNOWNS)} to numbers")
+    scn = MountUnknowns(**values).scenario(SCENARIOS["mount-estimated"])
+    return dataclasses.replace(scn, name="mount")
+
+
+def _identified() -> MountScenario:
+    """``mount``: the committed identification where the package has one, else the hand-estimated mount."""
+    from .mount import model_path
+
+    try:
+        path = model_path("identified.json")
+    except FileNotFoundError:
+        return MountScenario()
+    return load_identified(path)
+
+
+SCENARIOS["mount"] = _identified()
 
 
 def _parse(value, current, key):
