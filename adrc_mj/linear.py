@@ -1,36 +1,57 @@
-"""The paper's simulation study as one linear, piecewise time-invariant closed loop, propagated exactly.
+"""The paper's simulation study as one linear, piecewise time-invariant closed loop, propagated exactly, and its
+cost integrals.
 
 Plant, reference filter, disturbance (a harmonic oscillator switched on at its start time), held measurement
 noise and the observer are stacked in one state ``X`` with ``X' = M X``. ``M`` changes once (controller switched
 on at ``t_on``); between events (switch-on, disturbance start, reference step, each new noise sample) the solution
-is ``X(t_a + i dt) = expm(M dt)^i X(t_a)``: exact, whatever the observer bandwidth. The time step ``dt`` only
-sets the grid on which outputs are sampled for the cost integrals.
+is ``X(t_a + s) = expm(M s) X(t_a)``: exact, whatever the observer bandwidth.
 
-Sequential work is one small matrix product per chunk of up to ``CHUNK`` samples; the samples inside the chunks
-come from one batched product with the precomputed powers, for all noise seeds at once.
+The run is cut into chunks of constant dynamics, at every event and every ``CHUNK`` output steps. Sequential work
+is one small matrix product per chunk, for all noise seeds at once: it gives the state at each chunk start, after
+the chunk's resets. Everything else comes from those states by batched products with precomputed rows:
+
+* :func:`trace`, the time histories on the output grid ``t = 0, dt, ..., T`` (right-continuous at events);
+* :func:`costs`, integrated chunk by chunk by Simpson's rule on a cost grid ``h = dt / m``, with ``m``
+  (:func:`substeps`) set by the loop's fastest mode; ``dt`` itself is only the output grid. No rule spans a
+  discontinuity: a chunk's last sample is the one-sided limit before the next chunk's resets. The integrals of
+  ``|.|`` have no closed form. ``int tau^2`` has one per chunk (``X^T Q X`` with the torque's Gramian ``Q``), but
+  in the observers' high-gain coordinates ``tau`` is a small difference of large terms that the quadratic form
+  loses (2 % off for ESO n=3 at omega_o = 1e4 in sim-clean); samples, ``tau`` first and its square after, keep it.
 """
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import expm
 
+from . import metrics
 from .observers import Observer, Unstable
 from .scenarios import LinearScenario
 
 CHUNK = 256
 OUTPUTS = ("q", "q_d", "e", "y", "tau", "tau_star", "f", "f_ref", "f_hat", "e_hat", "e_dot_hat")
+# Largest |lambda| h on the cost grid, for the loop's fastest mode. Each new noise sample starts a transient of
+# the fastest modes, across which |f - f_hat| (and its expectation, through a standard deviation) varies faster
+# than those modes: Simpson's rule converges there only about as h^3. At |lambda| h = H_MAX the worst of the six
+# observers in sim-noisy (ESO n=3's J_f) is 2e-4 from its converged value, the others within 2e-5; on the old
+# 1 ms output grid (|lambda| h = 0.67) the trapezoid was 4 % off.
+H_MAX = 0.1
+_TAU = metrics.COSTS.index("J_u")  # the one cost of a square; the others integrate |.|
+_BATCH = 1 << 21  # values per batched product on the cost grid: bounds the memory at fine grids and many seeds
 
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """``X' = M[mode] X`` (mode 0: controller off, 1: on) and the output rows ``Y = rows[mode] X``."""
+    """``X' = M[mode] X`` (mode 0: controller off, 1: on), the output rows ``Y = rows[mode] X`` and the cost
+    signals' rows ``cost_rows[mode]`` (in the order of :data:`metrics.COSTS`)."""
 
     M: tuple[np.ndarray, np.ndarray]
     rows: tuple[np.ndarray, np.ndarray]
     index: dict  # state name -> slice or int
+    cost_rows: tuple[np.ndarray, np.ndarray]
 
 
 def closed_loop(scn: LinearScenario, obs: Observer) -> ClosedLoop:
@@ -60,7 +81,7 @@ def closed_loop(scn: LinearScenario, obs: Observer) -> ClosedLoop:
     tau_star = dist.amplitude * unit[ix["s"]]
     tau_on = ctl.law(y, xo[1], xo[2])  # eq. (3) with h_m_hat = 0, on the measured error
 
-    Ms, rows = [], []
+    Ms, rows, cost_rows = [], [], []
     for tau in (np.zeros(n), tau_on):
         u = tau / ctl.J_hat
         M = M_exo.copy()
@@ -72,7 +93,8 @@ def closed_loop(scn: LinearScenario, obs: Observer) -> ClosedLoop:
                        f_ref=f - qd2, f_hat=xo[2], e_hat=xo[0], e_dot_hat=xo[1])
         Ms.append(M)
         rows.append(np.array([outputs[k] for k in OUTPUTS]))
-    return ClosedLoop(tuple(Ms), tuple(rows), ix)
+        cost_rows.append(np.array(metrics.cost_signals(outputs)))
+    return ClosedLoop(tuple(Ms), tuple(rows), ix, tuple(cost_rows))
 
 
 def _grid_index(t: float, dt: float, what: str) -> int:
@@ -82,7 +104,8 @@ def _grid_index(t: float, dt: float, what: str) -> int:
     return k
 
 
-def _check_stable(loop: ClosedLoop, obs_name: str):
+def check_stable(loop: ClosedLoop, obs_name: str):
+    """Unstable unless plant and observer under the controller are Hurwitz."""
     ix = loop.index
     sys_ = np.r_[ix["q"], ix["qd"], np.arange(loop.M[1].shape[0])[ix["obs"]]]
     poles = np.linalg.eigvals(loop.M[1][np.ix_(sys_, sys_)])
@@ -120,20 +143,6 @@ def schedule(scn: LinearScenario, loop: ClosedLoop) -> Schedule:
     return Schedule(N, min(_grid_index(scn.controller.t_on, dt, "controller.t_on"), N), resets, holds)
 
 
-def step_matrices(loop: ClosedLoop, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The exact one-step transitions ``expm(M dt)`` with the controller off and on."""
-    return expm(loop.M[0] * dt), expm(loop.M[1] * dt)
-
-
-def matrix_powers(Phi: np.ndarray, K: int = CHUNK) -> np.ndarray:
-    """``Phi^0 .. Phi^K``, shape (K + 1, n, n): the steps inside one chunk."""
-    P = np.empty((K + 1,) + Phi.shape)
-    P[0] = np.eye(Phi.shape[0])
-    for i in range(1, K + 1):
-        P[i] = Phi @ P[i - 1]
-    return P
-
-
 def chunk_starts(N: int, events, k_on: int) -> list[int]:
     """Where a chunk of constant dynamics starts: every CHUNK samples, at each event and at switch-on."""
     return sorted(set(range(0, N, CHUNK)) | set(events) | {k_on} - {N})
@@ -146,61 +155,168 @@ def noise_samples(scn: LinearScenario, sched: Schedule, seeds) -> np.ndarray:
     return np.column_stack([np.random.default_rng(s).normal(0.0, sigma, len(sched.holds)) for s in seeds])
 
 
-def propagate(scn: LinearScenario, obs: Observer, seeds=(0,), noise: np.ndarray | None = None
-              ) -> tuple[np.ndarray, dict]:
-    """Exact response on the grid ``t = 0, dt, ..., T``; returns ``t`` and outputs of shape (len(t), S).
+@functools.cache
+def _blas():
+    from threadpoolctl import ThreadpoolController  # made once: it inspects every loaded library
 
-    ``noise`` (shape (len(holds), S)) replaces the seeded noise samples, one column per run; with ``noise``
-    given, ``seeds`` is ignored.
-    """
+    return ThreadpoolController()
+
+
+def one_blas_thread():
+    """Context that runs BLAS on one thread. The products here are of 10-20 state matrices: a second thread
+    only adds hand-over (expm stalled up to 15 ms at random on two) and takes the core a parallel sweep needs."""
+    return _blas().limit(limits=1, user_api="blas")
+
+
+@dataclass(frozen=True)
+class Run:
+    """A propagated run: its chunks (start on the output grid, length in output steps, mode) and the state at
+    each chunk start after its resets, ``X[:, c, s]`` for chunk c of run s; ``X_end`` is the state at ``T``.
+    ``jumps[(mode, L)]`` is the transition over ``L`` output steps, ``step`` the one over one."""
+
+    scn: LinearScenario
+    loop: ClosedLoop
+    sched: Schedule
+    starts: np.ndarray
+    lengths: np.ndarray
+    modes: np.ndarray
+    X: np.ndarray
+    X_end: np.ndarray
+    step: tuple[np.ndarray, np.ndarray]
+    jumps: dict = field(repr=False)
+
+    def groups(self):
+        """``(mode, L, chunks)`` for each set of chunks with one mode and one length: they share every row."""
+        key = self.modes * (int(self.lengths.max()) + 1) + self.lengths
+        for k in np.unique(key):
+            sel = np.flatnonzero(key == k)
+            yield int(self.modes[sel[0]]), int(self.lengths[sel[0]]), sel
+
+
+def propagate(scn: LinearScenario, obs: Observer, seeds=(0,), noise: np.ndarray | None = None) -> Run:
+    """The exact run of ``obs`` in ``scn`` for each seed (or each column of ``noise``, shape (len(holds), runs),
+    which replaces the seeded samples; ``seeds`` is then ignored)."""
     loop = closed_loop(scn, obs)
-    _check_stable(loop, obs.name)
-    dt, ix = scn.dt, loop.index
+    check_stable(loop, obs.name)
     sched = schedule(scn, loop)
-    N, k_on = sched.N, sched.k_on
     if noise is None:
         noise = noise_samples(scn, sched, seeds)
     noise = np.asarray(noise, dtype=float)
     if noise.ndim != 2 or noise.shape[0] != len(sched.holds):
         raise ValueError(f"noise must have shape ({len(sched.holds)}, runs): one sample per hold instant; "
                          f"got shape {noise.shape}")
-    S = noise.shape[1]
+    return propagate_loop(scn, loop, sched, noise, obs.name)
+
+
+def propagate_loop(scn: LinearScenario, loop: ClosedLoop, sched: Schedule, noise: np.ndarray,
+                   name: str = "the loop") -> Run:
+    """The chunk-start states of ``loop`` under ``sched``, one run per column of ``noise``."""
+    dt, ix, N = scn.dt, loop.index, sched.N
     resets = {k: list(v) for k, v in sched.resets.items()}
     for k, wk in zip(sched.holds, noise):
         resets.setdefault(int(k), []).append((ix["w"], wk))
-
-    powers = [matrix_powers(Phi) for Phi in step_matrices(loop, dt)]
-    out = [np.einsum("on,knm->kom", rows, P[:CHUNK]) for rows, P in zip(loop.rows, powers)]
-
-    starts = chunk_starts(N, resets, k_on)
-    ends = starts[1:] + [N]
-    X = np.zeros((loop.M[0].shape[0], S))
-    X_start = np.empty((len(starts),) + X.shape)
-    for c, (a, b) in enumerate(zip(starts, ends)):
+    starts = np.array(chunk_starts(N, resets, sched.k_on))
+    lengths = np.diff(np.r_[starts, N])
+    modes = (starts >= sched.k_on).astype(int)
+    step = (expm(loop.M[0] * dt), expm(loop.M[1] * dt))
+    jumps = {}
+    X = np.zeros((loop.M[0].shape[0], noise.shape[1]))
+    Xs = np.empty((X.shape[0], len(starts), X.shape[1]))
+    for c, (a, L, mode) in enumerate(zip(starts.tolist(), lengths.tolist(), modes.tolist())):
         for idx, value in resets.get(a, ()):
             X[idx] = value
-        X_start[c] = X
-        X = powers[int(a >= k_on)][b - a] @ X
+        Xs[:, c] = X
+        if (mode, L) not in jumps:
+            jumps[mode, L] = np.linalg.matrix_power(step[mode], L)
+        X = jumps[mode, L] @ X
+    finite = np.isfinite(Xs).all(axis=(0, 2))
+    if not (finite.all() and np.isfinite(X).all()):
+        t = starts[np.argmin(finite)] * dt if not finite.all() else scn.T
+        raise FloatingPointError(f"simulation with {name} diverged: non-finite values from t={t:.4g} s")
+    return Run(scn, loop, sched, starts, lengths, modes, Xs, X, step, jumps)
 
-    Y = np.empty((N + 1, len(OUTPUTS), S))
-    starts, ends = np.array(starts), np.array(ends)
-    for mode in (0, 1):
-        sel = np.flatnonzero((starts >= k_on) == bool(mode))
-        if sel.size == 0:
-            continue
-        lengths = ends[sel] - starts[sel]
-        K = int(lengths.max())
-        block = np.einsum("kon,cns->ckos", out[mode][:K], X_start[sel])
-        keep = np.arange(K)[None, :] < lengths[:, None]
-        Y[(starts[sel][:, None] + np.arange(K)[None, :])[keep]] = block[keep]
-    Y[N] = loop.rows[int(N >= k_on)] @ X
-    if not np.all(np.isfinite(Y)):
-        bad = np.argmax(~np.isfinite(Y).all(axis=(1, 2)))
-        raise FloatingPointError(f"simulation with {obs.name} diverged: non-finite values from t={bad * dt:.4g} s")
-    tau = np.abs(Y[:, OUTPUTS.index("tau")]).max(axis=1)
-    if tau.max() > scn.controller.tau_max:  # the exact propagation is valid only while the torque is unsaturated
-        k = int(np.argmax(tau > scn.controller.tau_max))
-        raise ValueError(f"|tau| reaches {tau.max():.4g} > controller.tau_max={scn.controller.tau_max} at "
-                         f"t={k * dt:.4g} s: the linear scenario's exact propagation does not model saturation")
-    t = np.arange(N + 1) * dt
-    return t, {name: Y[:, i, :] for i, name in enumerate(OUTPUTS)}
+
+def row_powers(rows: np.ndarray, step: np.ndarray, K: int) -> np.ndarray:
+    """``rows @ step^i`` for i = 0..K, shape (K + 1,) + rows.shape, by doubling: log2(K) batched products."""
+    out = np.empty((K + 1,) + rows.shape)
+    out[0] = rows
+    done, power = 1, step
+    while done <= K:
+        take = min(done, K + 1 - done)
+        np.matmul(out[:take], power, out=out[done:done + take])
+        done += take
+        power = power @ power
+    return out
+
+
+def trace(run: Run) -> tuple[np.ndarray, dict]:
+    """``t = 0, dt, ..., T`` and the outputs on it, each of shape (len(t), runs)."""
+    loop, N, k_on = run.loop, run.sched.N, run.sched.k_on
+    out = {mode: row_powers(loop.rows[mode], run.step[mode], int(run.lengths[run.modes == mode].max()))
+           for mode in np.unique(run.modes).tolist()}
+    Y = np.empty((N + 1, len(OUTPUTS), run.X.shape[2]))
+    for c, (a, L, mode) in enumerate(zip(run.starts.tolist(), run.lengths.tolist(), run.modes.tolist())):
+        np.matmul(out[mode][:L], run.X[:, c], out=Y[a:a + L])
+    Y[N] = loop.rows[int(N >= k_on)] @ run.X_end
+    return np.arange(N + 1) * run.scn.dt, {name: Y[:, i] for i, name in enumerate(OUTPUTS)}
+
+
+def substeps(loop: ClosedLoop, dt: float) -> int:
+    """Cost-grid steps per output step: enough that the loop's fastest mode has ``|lambda| h <= H_MAX``."""
+    fastest = max(float(np.abs(np.linalg.eigvals(M)).max()) for M in loop.M)
+    return max(1, math.ceil(fastest * dt / H_MAX * (1 - 1e-12)))
+
+
+class CostGrid:
+    """The quadrature of one loop's costs: ``m`` sub-steps of ``h = dt / m`` per output step, and per mode the rows
+    of the cost signals at sub-steps 0..K, built on first use."""
+
+    def __init__(self, loop: ClosedLoop, dt: float):
+        self.loop, self.m = loop, substeps(loop, dt)
+        self.h = dt / self.m
+        self._step = [expm(M * self.h) for M in loop.M]
+        self._rows: dict = {}
+
+    def rows(self, mode: int, K: int) -> np.ndarray:
+        """The cost signals' rows (in the order of :data:`metrics.COSTS`) at sub-steps 0..K, shape (K + 1, 4, n)."""
+        have = self._rows.get(mode)
+        if have is None or len(have) <= K:
+            self._rows[mode] = have = row_powers(self.loop.cost_rows[mode], self._step[mode], K)
+        return have[:K + 1]
+
+    def weights(self, L: int) -> np.ndarray:
+        """Quadrature weights of the ``L m + 1`` cost-grid samples of a chunk of ``L`` output steps."""
+        return self.h * metrics.simpson_weights(L * self.m)
+
+    def batches(self, run: Run, width: int | None = None):
+        """``(mode, L, chunks)`` for groups of chunks of one mode and length small enough for one batched
+        product on the cost grid, of ``width`` values per sample and chunk (default: every cost of every run)."""
+        width = width or len(metrics.COSTS) * run.X.shape[2]
+        for mode, L, sel in run.groups():
+            size = max(1, _BATCH // ((L * self.m + 1) * width))
+            for i in range(0, len(sel), size):
+                yield mode, L, sel[i:i + size]
+
+
+def costs(run: Run, grid: CostGrid) -> dict:
+    """``J_e, J_u, J_f, J_f_true`` of each run, arrays of shape (runs,); see the module doc for the quadrature.
+    ValueError where |tau| reaches ``controller.tau_max``: the exact propagation does not model saturation."""
+    n, _, S = run.X.shape
+    J = np.zeros((len(metrics.COSTS), S))
+    tau_max, first, peak = run.scn.controller.tau_max, math.inf, 0.0
+    for mode, L, sel in grid.batches(run):
+        rows = grid.rows(mode, L * grid.m)
+        V = np.abs(rows.reshape(-1, n) @ run.X[:, sel].reshape(n, -1)).reshape(len(rows), len(metrics.COSTS),
+                                                                              len(sel), S)
+        if math.isfinite(tau_max):  # checked on the cost grid, which sees the peaks between output samples
+            tau = V[:, _TAU].max(axis=2)
+            i, c = np.nonzero(tau > tau_max)
+            if i.size:
+                first = min(first, float(((run.starts[sel[c]] + i / grid.m) * run.scn.dt).min()))
+                peak = max(peak, float(tau.max()))
+        V[:, _TAU] **= 2
+        J += np.tensordot(grid.weights(L), V, axes=1).sum(axis=1)
+    if first < math.inf:
+        raise ValueError(f"|tau| reaches controller.tau_max={tau_max} at t={first:.4g} s (and up to {peak:.4g}): "
+                         f"the linear scenario's exact propagation does not model saturation")
+    return dict(zip(metrics.COSTS, J))

@@ -94,7 +94,7 @@ class LinearScenario:
 
     name: str = "sim-clean"
     T: float = 20.0
-    dt: float = 1e-3  # output grid; the propagation is exact, dt only sets the cost quadrature
+    dt: float = 1e-3  # output grid; the propagation is exact, and the costs refine dt to the loop's fastest mode
     plant: Plant = field(default_factory=Plant)
     reference: Reference = field(default_factory=Reference)
     disturbance: Disturbance = field(default_factory=Disturbance)

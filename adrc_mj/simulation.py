@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import linear, metrics
+from . import linear
 from .observers import Unstable, make_observer, parse_name
 from .paper import paper_omega
 from .scenarios import MountScenario, get_scenario
@@ -13,20 +13,27 @@ from .scenarios import MountScenario, get_scenario
 
 @dataclass
 class Result:
-    """Time histories (one column per seed when several) and the costs of one observer in one scenario."""
+    """Time histories (one column per seed when several) and the costs of one observer in one scenario.
+
+    ``cost_dt`` is the step of the grid on which a linear scenario's costs are integrated (:mod:`linear`; the
+    mount has none); ``t`` is None and ``signals`` empty where no trace was asked for."""
 
     scenario: object
     observer: str
     omega_o: float
     seeds: tuple
-    t: np.ndarray
+    t: np.ndarray | None
     signals: dict = field(repr=False)
     costs: dict = field(default_factory=dict)
+    cost_dt: float | None = None
 
     def __getattr__(self, name):  # result.e, result.tau, ... for the first seed
         signals = self.__dict__.get("signals", {})
         if name in signals:
             return signals[name][:, 0]
+        if not signals and name in linear.OUTPUTS:
+            raise AttributeError(f"{name}: this result holds no time histories; simulate(..., trace=True) "
+                                 f"records them")
         raise AttributeError(name)
 
     def summary(self) -> dict:
@@ -57,10 +64,11 @@ def _replays(scn, observer, omega_o, seeds):
 
 
 def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = None, overrides: dict | None = None,
-             seed: int = 0, seeds=None) -> Result:
+             seed: int = 0, seeds=None, trace: bool = True) -> Result:
     """Run ``observer`` at bandwidth ``omega_o`` (default: the paper's value for this scenario) in ``scenario``.
 
     ``seeds`` (a sequence) runs a Monte Carlo batch: signals then have one column per seed, costs are arrays.
+    ``trace=False`` skips a linear scenario's time histories, for callers that need only the costs.
     """
     scn = get_scenario(scenario, overrides)
     parse_name(observer)
@@ -69,6 +77,7 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
     seeds = (seed,) if seeds is None else tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("seeds is empty: give at least one seed")
+    cost_dt = None  # the mount's costs are sums over its control period
     if isinstance(scn, MountScenario):
         from . import replay
         runs = _replays(scn, observer, omega_o, seeds)
@@ -77,8 +86,12 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
         c = {k: np.array([r[2][k] for r in runs]) for k in replay.COSTS}
     else:
         obs = make_observer(observer, omega_o, omega_r=scn.observer.omega_r)
-        t, sig = linear.propagate(scn, obs, seeds)
-        c = metrics.costs(t, sig["e"], sig["tau"], sig["f"], sig["f_ref"], sig["f_hat"])
+        with linear.one_blas_thread():
+            run = linear.propagate(scn, obs, seeds)
+            grid = linear.CostGrid(run.loop, scn.dt)
+            c = linear.costs(run, grid)
+            t, sig = linear.trace(run) if trace else (None, {})
+        cost_dt = grid.h
     if len(seeds) == 1:
         c = {k: float(v[0]) for k, v in c.items()}
-    return Result(scn, observer, float(omega_o), seeds, t, sig, c)
+    return Result(scn, observer, float(omega_o), seeds, t, sig, c, cost_dt)

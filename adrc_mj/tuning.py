@@ -7,7 +7,8 @@ import functools
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from .expectation import COSTS, expected_costs
+from .expectation import expected_costs
+from .metrics import COSTS
 from .observers import Unstable
 from .simulation import simulate
 
@@ -22,7 +23,7 @@ def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: 
         try:
             if expected:
                 return expected_costs(scenario, observer, omega_o, overrides, std=False)
-            return simulate(scenario, observer, omega_o, overrides, seeds=seeds).summary()
+            return simulate(scenario, observer, omega_o, overrides, seeds=seeds, trace=False).summary()
         except Unstable:
             return dict.fromkeys(COSTS, np.inf)
     return costs

@@ -14,11 +14,14 @@ SHORT = {"T": 1.5, "disturbance.start": 0.3, "controller.t_on": 0.5, "reference.
 
 def _unit_responses(scn, obs):
     """Response of every output to each held noise sample alone, shape (len(t), outputs, samples)."""
-    loop = linear.closed_loop(scn, obs)
-    holds = linear.schedule(scn, loop).holds
-    _, mean = linear.propagate(scn, obs, noise=np.zeros((len(holds), 1)))
-    _, unit = linear.propagate(scn, obs, noise=np.eye(len(holds)))
+    holds = _holds(scn, obs)
+    _, mean = linear.trace(linear.propagate(scn, obs, noise=np.zeros((len(holds), 1))))
+    _, unit = linear.trace(linear.propagate(scn, obs, noise=np.eye(len(holds))))
     return mean, {k: unit[k] - mean[k] for k in unit}
+
+
+def _holds(scn, obs):
+    return linear.schedule(scn, linear.closed_loop(scn, obs)).holds
 
 
 @pytest.mark.parametrize("obs", ["eso3", "am-reso"])
@@ -37,20 +40,26 @@ def test_variance_is_the_sum_of_squared_unit_sample_responses(obs):
 
 
 def test_J_u_standard_deviation_is_exact():
+    """J_u = sum over chunks c and cost-grid samples i of w_i (rho_i X_c)^2, and X_c is the noise-free state plus
+    G_c w: a Gaussian quadratic form in the held samples w ~ N(0, s2 I), whose mean and variance are known."""
     scn = get_scenario("sim-noisy", SHORT)
     o = make_observer("eso5", 76.94)
-    mean, h = _unit_responses(scn, o)
-    dt = scn.dt
-    c = np.full(len(mean["tau"]), dt)
-    c[[0, -1]] /= 2
-    mu, H, s2 = mean["tau"][:, 0], h["tau"], scn.noise.variance
-    # J_u = sum_k c_k (mu_k + H_k w)^2, w ~ N(0, s2 I): a Gaussian quadratic form
-    lin = H.T @ (c * mu)
-    Q = H.T @ (c[:, None] * H)
+    H = len(_holds(scn, o))
+    mean, unit = (linear.propagate(scn, o, noise=noise) for noise in (np.zeros((H, 1)), np.eye(H)))
+    grid = linear.CostGrid(mean.loop, scn.dt)
+    assert grid.m == 2  # eso5's fastest pole (140 rad/s) splits the 1 ms output step
+    mu, G, c = [], [], []
+    for k, (L, mode) in enumerate(zip(mean.lengths.tolist(), mean.modes.tolist())):
+        tau = grid.rows(mode, L * grid.m)[:, 1]  # the torque's row at each cost-grid sample of chunk k
+        mu.append(tau @ mean.X[:, k, 0])
+        G.append(tau @ (unit.X[:, k] - mean.X[:, k]))
+        c.append(grid.weights(L))
+    mu, G, c, s2 = np.concatenate(mu), np.concatenate(G), np.concatenate(c), scn.noise.variance
+    lin = G.T @ (c * mu)
+    Q = G.T @ (c[:, None] * G)
     var = 4 * s2 * lin @ lin + 2 * s2**2 * np.sum(Q * Q)
-    mean_J_u = np.sum(c * mu**2) + s2 * np.trace(Q)
     row = expected_costs(scn, "eso5", 76.94)
-    assert row["J_u"] == pytest.approx(mean_J_u, rel=1e-9)
+    assert row["J_u"] == pytest.approx(np.sum(c * mu**2) + s2 * np.trace(Q), rel=1e-9)
     assert row["J_u_std"] == pytest.approx(np.sqrt(var), rel=1e-8)
 
 
@@ -65,6 +74,15 @@ def test_expected_costs_agree_with_monte_carlo():
         assert abs(row[key] - sample.mean()) < 3 * se, key
         # the one-run std: J_u's is exact, the others a lower bound within 6 %; a 400-run std is good to ~4 %
         assert row[key + "_std"] == pytest.approx(sample.std(ddof=1), rel=0.12), key
+
+
+def test_expected_costs_are_converged_at_the_default_grid():
+    coarse = expected_costs("sim-noisy", "eso3", 586.76)
+    fine = expected_costs("sim-noisy", "eso3", 586.76, overrides={"dt": 1e-5})
+    assert coarse["cost_dt"] < 2e-4 and fine["cost_dt"] == 1e-5
+    for key in ("J_e", "J_u", "J_f", "J_f_true"):
+        assert coarse[key] == pytest.approx(fine[key], rel=5e-4), key
+        assert coarse[key + "_std"] == pytest.approx(fine[key + "_std"], rel=5e-4), key
 
 
 def test_noise_free_expectation_is_the_run_itself():

@@ -89,16 +89,15 @@ def test_h2_held_matches_brute_force_integral(scenario, obs, out):
     assert h2_held(lti, out, "w") == pytest.approx(_brute_h2(lti, i, 0, 200), rel=1e-3)
 
 
-@pytest.mark.parametrize("obs, omega_o, dt, rel", [("eso5", 76.94, 1e-3, 1e-2), ("eso3", 586.76, 2e-4, 3e-3)])
-def test_h2_held_predicts_the_expected_noise_part_of_J_u(obs, omega_o, dt, rel):
+@pytest.mark.parametrize("obs, omega_o", [("eso5", 76.94), ("eso3", 586.76)])
+def test_h2_held_predicts_the_expected_noise_part_of_J_u(obs, omega_o):
     """E[J_u] - J_u(noise-free) = int Var(tau) dt ~ (T - t_on) sigma^2 h2^2: the noise reaches tau only once the
-    controller is on (t_on = 1 s). The 1 ms quadrature under-resolves eso3's fast transients (-5 % there), hence
-    the finer dt for it."""
-    over = {"T": 20.0, "dt": dt}
-    noisy = expected_costs("sim-noisy", obs, omega_o, overrides=over, std=False)["J_u"]
-    clean = simulate("sim-clean", obs, omega_o, overrides=over).costs["J_u"]
+    controller is on (t_on = 1 s). On the default cost grid eso3's fast transients are resolved (the 1 ms output
+    grid alone missed 5 % of them)."""
+    noisy = expected_costs("sim-noisy", obs, omega_o, std=False)["J_u"]
+    clean = simulate("sim-clean", obs, omega_o, trace=False).costs["J_u"]
     h2 = h2_held(loop_lti("sim-noisy", obs, omega_o))
-    assert noisy - clean == pytest.approx((20.0 - 1.0) * 1e-8 * h2**2, rel=rel)
+    assert noisy - clean == pytest.approx((20.0 - 1.0) * 1e-8 * h2**2, rel=2e-4)
 
 
 def test_mount_rigid_model_for_all_observers():

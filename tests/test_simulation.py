@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from adrc_mj import OBSERVERS, make_observer, simulate
+from adrc_mj import OBSERVERS, linear, make_observer, simulate
+from adrc_mj.metrics import COSTS, simpson_weights
 from adrc_mj.observers import paper_kappa
 from adrc_mj.paper import TABLES, paper_row
 from adrc_mj.scenarios import get_scenario
@@ -39,9 +40,8 @@ def test_J_f_is_against_f_without_the_reference_acceleration(table1):
 
 
 def _costs_with(obs):
-    from adrc_mj import linear, metrics
-    t, Y = linear.propagate(get_scenario("sim-clean"), obs)
-    return {k: float(v[0]) for k, v in metrics.costs(t, Y["e"], Y["tau"], Y["f"], Y["f_ref"], Y["f_hat"]).items()}
+    run = linear.propagate(get_scenario("sim-clean"), obs)
+    return {k: float(v[0]) for k, v in linear.costs(run, linear.CostGrid(run.loop, run.scn.dt)).items()}
 
 
 def test_printed_am_gain_0_025_fits_the_table_worse_than_0_0225(table1):
@@ -85,12 +85,69 @@ def test_seeded_batch_equals_single_runs():
     assert not np.array_equal(batch.signals["tau"][:, 0], single.tau)
 
 
-@pytest.mark.parametrize("obs", ["eso3", "am-eso5", "am-reso"])
-def test_step_size_convergence(obs):
-    coarse = simulate("sim-clean", obs, overrides={"dt": 1e-3}).costs
-    fine = simulate("sim-clean", obs, overrides={"dt": 2.5e-4}).costs
-    for key in ("J_e", "J_u", "J_f"):
-        assert coarse[key] == pytest.approx(fine[key], rel=1e-3)
+@pytest.mark.parametrize("obs", ["eso3", "reso", "am-reso"])
+def test_clean_costs_are_converged_at_the_default_grid(obs):
+    """No rule spans the disturbance's switch-on at 5 s: a trapezoid across it added (dt/2) |jump of f_ref| =
+    4.85e-4 to every J_f (2e-4 of ESO n=3's)."""
+    coarse = simulate("sim-clean", obs, trace=False).costs
+    fine = simulate("sim-clean", obs, overrides={"dt": 1e-5}, trace=False).costs
+    for key in COSTS:
+        assert coarse[key] == pytest.approx(fine[key], rel=1e-5), key
+
+
+@pytest.mark.parametrize("obs", ["eso3", "am-eso3"])
+def test_noisy_costs_are_converged_at_the_default_grid(obs):
+    """Each new noise sample starts a transient of the fastest modes (about 1/omega_o long); on the 1 ms output
+    grid the trapezoid missed 4 % of ESO n=3's J_u and J_f. The cost grid follows the fastest pole."""
+    coarse = simulate("sim-noisy", obs, seeds=range(4), trace=False)
+    fine = simulate("sim-noisy", obs, overrides={"dt": 1e-5}, seeds=range(4), trace=False)
+    assert coarse.cost_dt < 2e-4 and fine.cost_dt == 1e-5
+    for key in COSTS:
+        assert coarse.costs[key] == pytest.approx(fine.costs[key], rel=5e-4), key
+
+
+@pytest.mark.parametrize("K", [2, 3, 4, 5, 8, 11])
+def test_simpson_weights_integrate_cubics_exactly(K):
+    x = np.arange(K + 1.0)
+    for p in range(4):
+        assert simpson_weights(K) @ x**p == pytest.approx(K ** (p + 1) / (p + 1), rel=1e-13)
+    assert simpson_weights(1) @ np.array([1.0, 3.0]) == 2.0
+    with pytest.raises(ValueError, match="K=0"):
+        simpson_weights(0)
+
+
+def test_a_switched_on_signal_integrates_to_its_closed_form():
+    """x = A sin(w t) + B from t_s on, 0 before, as every cost signal of a hand-made loop: J_e = int |x| and
+    J_u = int x^2 in closed form. A rule across the switch-on would be off by (dt/2) x(t_s) (4.5e-4 of J_e here),
+    a piecewise trapezoid by (dt^2/12) [x'] (6e-6). The switch-on at 0.301 s makes a chunk of odd length (the 3/8
+    rule)."""
+    A, B, w, t_s, T = 1.0, 2.0, 60.0, 0.301, 1.0
+    scn = get_scenario("sim-clean", {"T": T})
+    M = np.array([[0.0, w, 0.0], [-w, 0.0, 0.0], [0.0, 0.0, 0.0]])  # s' = w c, c' = -w s, held k
+    x = np.array([A, 0.0, 1.0])
+    loop = linear.ClosedLoop((M, M), (np.zeros((len(linear.OUTPUTS), 3)),) * 2, {}, (np.tile(x, (4, 1)),) * 2)
+    k_s = round(t_s / scn.dt)
+    sched = linear.Schedule(round(T / scn.dt), 0, {k_s: [(0, math.sin(w * t_s)), (1, math.cos(w * t_s)), (2, B)]},
+                            np.zeros(0, dtype=int))
+    run = linear.propagate_loop(scn, loop, sched, np.zeros((0, 1)))
+    assert 45 in run.lengths.tolist()
+    J = {k: float(v[0]) for k, v in linear.costs(run, linear.CostGrid(loop, scn.dt)).items()}
+    cos_part = (math.cos(w * t_s) - math.cos(w * T)) / w
+    int_x = A * cos_part + B * (T - t_s)
+    int_x2 = (A**2 * ((T - t_s) / 2 - (math.sin(2 * w * T) - math.sin(2 * w * t_s)) / (4 * w)) + 2 * A * B * cos_part
+              + B**2 * (T - t_s))
+    assert J["J_e"] == pytest.approx(int_x, rel=1e-8) and J["J_f"] == pytest.approx(int_x, rel=1e-8)
+    assert J["J_u"] == pytest.approx(int_x2, rel=1e-8)
+
+
+def test_costs_without_a_trace_equal_those_with_one():
+    full = simulate("sim-noisy", "reso", seeds=[1, 2])
+    bare = simulate("sim-noisy", "reso", seeds=[1, 2], trace=False)
+    for key in COSTS:
+        assert np.array_equal(full.costs[key], bare.costs[key])
+    assert bare.t is None and bare.cost_dt == full.cost_dt == 1e-3  # reso's fastest pole needs no sub-steps
+    with pytest.raises(AttributeError, match="trace=True"):
+        bare.e
 
 
 def test_exact_propagation_matches_an_independent_ode_integration():
@@ -149,7 +206,7 @@ def test_overrides_change_the_run():
 def test_unstable_parameter_sets_and_saturation_are_errors():
     with pytest.raises(ValueError, match="unstable"):
         simulate("sim-clean", "am-reso", 60.0)  # AM RESO is unstable for 2.14 < omega_o/omega_r < 8.05
-    with pytest.raises(ValueError, match="tau_max"):
+    with pytest.raises(ValueError, match=r"controller.tau_max=1.0 at t=\d"):
         simulate("sim-clean", "eso3", overrides={"controller.tau_max": 1.0})
     with pytest.raises(ValueError, match="seeds"):
         simulate("sim-clean", "eso3", seeds=[])
@@ -158,8 +215,7 @@ def test_unstable_parameter_sets_and_saturation_are_errors():
 def test_an_unstable_closed_loop_is_refused_and_a_diverging_run_raises(monkeypatch):
     with pytest.raises(ValueError, match="closed loop with eso3 is unstable"):
         simulate("sim-clean", "eso3", overrides={"controller.J_hat": 20.0})
-    from adrc_mj import linear
-    monkeypatch.setattr(linear, "_check_stable", lambda loop, name: None)  # let it run: it must not return NaN
+    monkeypatch.setattr(linear, "check_stable", lambda loop, name: None)  # let it run: it must not return NaN
     with np.errstate(all="ignore"), pytest.raises(FloatingPointError, match="diverged"):
         simulate("sim-clean", "eso3", overrides={"controller.J_hat": 20.0})
 
