@@ -1,27 +1,57 @@
 """adrc-mj: extended-state-observer architectures in a trajectory-tracking ADR controller (Lakomy, Patelski,
 Pazderski), on the paper's linear plant and on a MuJoCo model of a two-axis gearless telescope mount."""
+import importlib
 import os
 
 # MuJoCo picks its OpenGL platform when it first renders; off-screen EGL (Mesa on a CPU-only machine) is the
 # one that works headless. A user's own MUJOCO_GL wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
-from .expectation import expected_costs
-from .observers import OBSERVERS, am_kappa, check_am_kappa, make_observer
-from .scenarios import SCENARIOS, get_scenario
-from .simulation import Result, simulate
-from .tuning import minimize, tune
 
-__all__ = ["OBSERVERS", "SCENARIOS", "Result", "am_kappa", "check_am_kappa", "expected_costs", "get_scenario",
-           "make_observer", "minimize", "simulate", "tune"]
 __version__ = "0.1.0"
 
-from .policy import ADRCPolicy  # noqa: E402
-from .replay import replay_many  # noqa: E402
+# Public name -> the module that defines it. Each loads on first use (PEP 562): scipy and MuJoCo take about a
+# second to import, which neither ``import adrc_mj`` nor the console script's ``--help`` should pay for. A new
+# export is one more line here.
+_EXPORTS = {
+    "ADRCPolicy": "policy",
+    "OBSERVERS": "observers",
+    "Result": "simulation",
+    "SCENARIOS": "scenarios",
+    "am_kappa": "observers",
+    "check_am_kappa": "observers",
+    "expected_costs": "expectation",
+    "get_scenario": "scenarios",
+    "make_observer": "observers",
+    "minimize": "tuning",
+    "replay_many": "replay",
+    "simulate": "simulation",
+    "tune": "tuning",
+}
+__all__ = sorted(_EXPORTS)
 
-__all__ += ["ADRCPolicy", "replay_many"]
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name.startswith("_"):
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    else:  # adrc_mj.linear & co. work without importing them first, as when this file imported them all
+        try:
+            value = importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as err:
+            if err.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
 
 
 def _register_envs():
+    # The registry holds only the entry point's name: the env module, and MuJoCo with it, loads on make().
     import gymnasium
 
     if "adrc_mj/TelescopeMount-v0" not in gymnasium.registry:

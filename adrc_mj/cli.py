@@ -5,16 +5,32 @@ import argparse
 import json
 import os
 import sys
+import warnings
 
-from .expectation import expected_costs
-from .observers import OBSERVERS, parse_name
 from .paper import TABLES, paper_row
-from .scenarios import SCENARIOS, MountScenario, get_scenario
-from .simulation import simulate
-from .sweep import evaluate, export, grid, parse_omegas, read_rows, sweep
-from .tuning import AtBracketEdge, minimize, tune
+from .validation import check_seeds
 
+# Each command imports what it runs where it runs it: scipy, MuJoCo and the sweep's backends take about a second
+# to load, which neither ``adrc-mj --help`` nor a command that does not use them should wait for.
 TARGET_JE = 0.01  # the paper's common J_e (Tables 1-2)
+
+
+class _ScenarioNames:
+    """The scenario names as argparse ``choices``, read from :mod:`scenarios` (which loads MuJoCo) only when an
+    argument is checked or a command's help lists them (with a metavar, argparse does not list them earlier)."""
+
+    def _names(self):
+        from .scenarios import SCENARIOS
+        return list(SCENARIOS)
+
+    def __contains__(self, name):
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+
+_SCENARIOS = _ScenarioNames()
 
 
 def _overrides(pairs):
@@ -27,10 +43,15 @@ def _overrides(pairs):
     return out
 
 
-def _seeds(n):
+def _seeds(n, first=0, sweep=False):
+    """Seeds ``first`` .. ``first + n - 1``. One run holds every seed's signals at once, so their number is
+    bounded (ADRC_MJ_MAX_SEEDS); a sweep runs each seed on its own, its grid bounded by its memory."""
     if n is not None and n < 1:
         raise ValueError(f"--seeds {n} is not allowed: it must be >= 1")
-    return tuple(range(n or 1))
+    if first < 0:
+        raise ValueError(f"--seed {first} is not allowed: it must be >= 0")
+    seeds = range(first, first + (n or 1))
+    return seeds if sweep else check_seeds(seeds, "--seeds")
 
 
 def _num(x):
@@ -53,9 +74,12 @@ def _fmt_row(row, paper, tuned_from=None):
 
 
 def cmd_simulate(args):
+    from .simulation import simulate
     res = simulate(args.scenario, args.observer, args.omega_o, _overrides(args.set),
-                   seeds=[args.seed + s for s in _seeds(args.seeds)])
+                   seeds=_seeds(args.seeds, args.seed), trace=False)
     row = res.summary()
+    if res.cost_dt is not None:
+        row["cost_dt"] = res.cost_dt
     print(json.dumps([row], indent=2) if args.json else
           "  ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
 
@@ -70,6 +94,11 @@ def _mount_line(row, paper):
 
 
 def cmd_table(args):
+    from .expectation import expected_costs
+    from .observers import OBSERVERS
+    from .simulation import simulate
+    from .sweep import evaluate
+    from .tuning import tune
     table = TABLES[args.number]
     scenario = table["scenario"]
     overrides = _overrides(args.set)
@@ -104,8 +133,11 @@ def cmd_table(args):
         else:
             omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected) if args.tune \
                 else paper["omega_o"]
-            row = expected_costs(scenario, obs, omega, overrides) if args.expected else \
-                simulate(scenario, obs, omega, overrides, seeds=seeds).summary()
+            if args.expected:
+                row = expected_costs(scenario, obs, omega, overrides)
+            else:
+                res = simulate(scenario, obs, omega, overrides, seeds=seeds, trace=False)
+                row = {**res.summary(), "cost_dt": res.cost_dt}
             line = _fmt_row(row, paper, paper["omega_o"] if args.tune else None)
         row["paper"] = paper
         rows.append(row)
@@ -113,6 +145,9 @@ def cmd_table(args):
             print(line, flush=True)
     if args.json:
         print(json.dumps(rows, indent=2))
+    elif not mount:
+        print("\ncosts integrated by Simpson's rule on a grid refined to each loop's fastest mode, step "
+              + ", ".join(f"{r['observer']} {r['cost_dt'] * 1e3:.3g} ms" for r in rows))
 
 
 def _override_grid(pairs):
@@ -122,8 +157,10 @@ def _override_grid(pairs):
 
 def cmd_sweep(args):
     """The grid observers x omega_o x seeds x overrides, appended to --out as each run finishes; resumable."""
+    from .sweep import grid, parse_omegas, sweep
     omegas = [w for text in args.omega_o for w in parse_omegas(text)]
-    runs = grid(args.scenario, _observers(args.observer), omegas, _seeds(args.seeds), _override_grid(args.set))
+    runs = grid(args.scenario, _observers(args.observer), omegas, _seeds(args.seeds, sweep=True),
+                _override_grid(args.set))
     try:
         counts = sweep(runs, args.out, args.backend, args.address, args.jobs, progress=not args.no_progress)
     except KeyboardInterrupt:
@@ -134,12 +171,20 @@ def cmd_sweep(args):
 
 
 def _sweep_rows(path):
+    """The rows of a sweep file for a reader: a last line cut short is reported and skipped, the file untouched."""
+    from .sweep import CutRowWarning, read_rows
     if not os.path.exists(path):
         raise ValueError(f"sweep file {path!r} does not exist")
-    return read_rows(path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CutRowWarning)
+        rows = read_rows(path)
+    for w in caught:
+        print(f"adrc-mj: warning: {w.message}", file=sys.stderr)
+    return rows
 
 
 def cmd_export(args):
+    from .sweep import export
     rows = _sweep_rows(args.file)
     print(f"{export(rows, args.out)}: {len(rows)} rows")
 
@@ -157,6 +202,7 @@ def cmd_plot_sweep(args):
 
 def _observers(text):
     """``O[,O...]`` (default: the paper's six), each name checked."""
+    from .observers import OBSERVERS, parse_name
     names = [o.strip() for o in text.split(",") if o.strip()] if text else list(OBSERVERS)
     if not names:
         raise ValueError(f"--observer {text!r} names no observer; known: {', '.join(OBSERVERS)}")
@@ -166,6 +212,10 @@ def _observers(text):
 
 
 def cmd_tune(args):
+    from .expectation import expected_costs
+    from .scenarios import MountScenario, get_scenario
+    from .simulation import simulate
+    from .tuning import AtBracketEdge, minimize, tune
     overrides = _overrides(args.set)
     linear = not isinstance(get_scenario(args.scenario), MountScenario)
     seeds = _seeds(args.seeds)
@@ -180,8 +230,11 @@ def cmd_tune(args):
                 omega, status = edge.omega_o, str(edge)
         else:
             omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high))
-        row = expected_costs(args.scenario, obs, omega, overrides) if args.minimize and linear else \
-            simulate(args.scenario, obs, omega, overrides, seeds=seeds).summary()
+        if args.minimize and linear:
+            row = expected_costs(args.scenario, obs, omega, overrides)
+        else:
+            res = simulate(args.scenario, obs, omega, overrides, seeds=seeds, trace=False)
+            row = {**res.summary(), "cost_dt": res.cost_dt}
         row["status"] = status
         rows.append(row)
         if not args.json:
@@ -214,7 +267,9 @@ def cmd_bode(args):
 
 
 def cmd_plot(args):
+    from .observers import OBSERVERS
     from .plots import mount_figure, simulation_figure
+    from .simulation import simulate
     overrides = _overrides(args.set)
     path = os.path.join(args.out, f"{args.scenario}.png")
     if args.scenario != "mount":
@@ -249,6 +304,32 @@ def cmd_video(args):
           f"render {info['ms_per_frame']:.1f} ms/frame, {info['wall_s']:.1f} s in all")
 
 
+def cmd_identify(args):
+    """Fit the mount's unknowns to Table 3 and the paper's findings; the fit file, and a JSON Lines log to resume."""
+    from .identify import Problem, identify, report
+
+    if args.backend != "local":
+        raise ValueError(f"--backend {args.backend!r} is not allowed yet: 'local' (the compiled engine uses every "
+                         f"core; a backend that spreads generations over machines is not built)")
+    fit = [o.strip() for o in args.fit.split(",") if o.strip()]
+    free = [n.strip() for n in args.free.split(",") if n.strip()] if args.free else None
+    log = args.log or (os.path.splitext(args.out)[0] + ".log.jsonl")
+    problem = Problem(fit=fit, free=free, log=log)
+    print(f"identify: fitting {', '.join(problem.free)} to Table 3's {', '.join(fit)}; every evaluation in {log} "
+          f"(rerun the same command to resume)", file=sys.stderr, flush=True)
+    try:
+        result = identify(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
+                          progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"\nadrc-mj: interrupted; the evaluations so far are in {log}: the same command resumes",
+              file=sys.stderr)
+        raise
+    out = report(problem, result)
+    with open(args.out, "w") as fh:
+        json.dump(out, fh, indent=1)
+    print(json.dumps({k: out[k] for k in ("unknowns", "loss", "table3")}, indent=1))
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="adrc-mj", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -260,7 +341,7 @@ def main(argv=None):
             p.add_argument("--seeds", type=int, default=None, help="Monte Carlo over this many noise seeds")
 
     p = sub.add_parser("simulate", help="run one observer in one scenario")
-    p.add_argument("--scenario", default="sim-clean", choices=list(SCENARIOS))
+    p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
     p.add_argument("--observer", default="am-eso5")
     p.add_argument("--omega-o", type=float, default=None, help="observer bandwidth (default: the paper's)")
     p.add_argument("--seed", type=int, default=0)
@@ -276,7 +357,7 @@ def main(argv=None):
     p.set_defaults(func=cmd_table)
 
     p = sub.add_parser("sweep", help="the grid observers x omega_o x seeds x overrides, in parallel, resumable")
-    p.add_argument("--scenario", required=True, choices=list(SCENARIOS))
+    p.add_argument("--scenario", required=True, choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
     p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
     p.add_argument("--omega-o", nargs="+", required=True, metavar="LIST|START:STOP:N[:log]",
                    help="omega_o values: 80,140,450 or 10:1000:25:log")
@@ -302,7 +383,7 @@ def main(argv=None):
 
     p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target, or that minimises a cost")
     p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
-    p.add_argument("--scenario", default="sim-clean", choices=list(SCENARIOS))
+    p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
     p.add_argument("--target", type=float, default=TARGET_JE)
     p.add_argument("--minimize", default=None, choices=["J_e", "J_u", "J_f", "J_f_true"],
                    help="find the omega_o that minimises this cost (its expectation on the linear scenarios)")
@@ -314,18 +395,31 @@ def main(argv=None):
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("bode", help="the six observers' closed-loop frequency responses and noise H2 norms")
-    p.add_argument("--scenario", default="sim-noisy", choices=list(SCENARIOS))
+    p.add_argument("--scenario", default="sim-noisy", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
     p.add_argument("--out", default="figures")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true", help="print the norms as JSON")
     p.set_defaults(func=cmd_bode)
 
     p = sub.add_parser("plot", help="Figure 1 or 2 (sim-clean, sim-noisy) or Figure 4 (mount), all six observers")
-    p.add_argument("--scenario", default="sim-clean", choices=list(SCENARIOS))
+    p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
     p.add_argument("--out", default="figures")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("identify", help="fit the mount's unknown parameters to the paper's Table 3 and findings")
+    p.add_argument("--fit", default=",".join(TABLES[3]["rows"]),
+                   help="observers whose Table 3 rows are fitted (default all six; eso3,eso5,reso holds the AM rows out)")
+    p.add_argument("--free", default=None, help="unknowns to fit (default all of scenarios.UNKNOWNS)")
+    p.add_argument("--out", required=True, help="the identification file (JSON), e.g. models/identified.json")
+    p.add_argument("--log", default=None, help="JSON Lines log of every evaluation (default: OUT with .log.jsonl)")
+    p.add_argument("--backend", default="local", help="where the replays run (local: the compiled engine)")
+    p.add_argument("--maxiter", type=int, default=40, help="differential-evolution generations (default 40)")
+    p.add_argument("--popsize", type=int, default=4, help="population per free parameter (default 4)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("video", help="off-screen MP4 of the mount replay (H.264, 30 fps)")
     p.add_argument("--observer", default="reso")
@@ -352,6 +446,9 @@ def main(argv=None):
         return 130
     except BrokenPipeError:  # output piped into head & co.: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except OSError as err:  # a file that cannot be read or written (full disk, folder, locked sweep): named in err
+        print(f"adrc-mj: error: {err}", file=sys.stderr)
         return 1
     return 0
 

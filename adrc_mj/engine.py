@@ -593,9 +593,11 @@ class MountEngine:
         k_end = int(self.S[:, S_K].min()) + int(periods)
         loop = _closed_loop_par if _parallel(self.n) else _closed_loop_ser
         while True:
-            k_now = int(self.S[:, S_K].min())
             running = self.S[:, S_STATUS] == OK
-            if k_now >= k_end or not running.any():
+            if not running.any():
+                break
+            k_now = int(self.S[running, S_K].min())  # a stopped simulation stays behind: it no longer counts
+            if k_now >= k_end:
                 break
             k_next = min(k_now + CHUNK, k_end)
             for i in np.flatnonzero((self._noise_std > 0) & running):

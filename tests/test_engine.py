@@ -151,3 +151,12 @@ def test_bad_thread_counts_and_vector_arguments():
         vec.step(np.zeros((3, 1)))
     with pytest.raises(ValueError, match="finite"):
         vec.step(np.full((2, 1), np.nan))
+
+
+def test_a_run_that_stops_early_does_not_hold_up_the_others():
+    # the diverging run stops after about 1 s; the others must still run to their end, and in finite time
+    runs = [{"observer": "am-reso", "omega_o": 450.0, "overrides": {"mount.torque_limit": 1e9, "T": 8.0}},
+            {"observer": "eso3", "omega_o": 140.0, "overrides": {"T": 8.0}}]
+    bad, good = replay_many(runs, record=True)
+    assert bad.status == "diverged" and good.status == "ok"
+    assert len(good.t) == 8000 and len(bad.t) < 8000

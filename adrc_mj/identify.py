@@ -1,0 +1,327 @@
+"""Identify the mount's unknowns (:data:`adrc_mj.scenarios.UNKNOWNS`) from the paper's experiment.
+
+The data are Table 3 (J_e and J_u of each observer at the authors' omega_o) and two qualitative findings about
+AM RESO: at omega_o = 450 it works, with a closed-loop peak of the error spectrum near 75 rad/s, and for some
+other gains it destabilises the loop. The residuals, in units of their scatter:
+
+* ``log(J_model / J_paper) / SIGMA`` for every J_e and J_u of the fitted observers (a run that does not finish
+  counts :data:`FAIL` per cell);
+* the distance of AM RESO's error-spectrum peak (largest amplitude in 50-110 rad/s, t >= t_from) from the band
+  70-80 rad/s, over 2.5 rad/s;
+* 2 if AM RESO at neither probe bandwidth (:data:`PROBES`, where the observer alone is stable) destabilises:
+  diverges, saturates, or triples its J_e at 450; else 0;
+* the prior, ``(x - x_nominal) / prior`` per unknown in its fitted coordinate (log where marked).
+
+The loss is half their sum of squares. The optimiser is scipy's ``differential_evolution`` (bounded, a
+population, so in effect many starts; the nominal model is one of its members), each generation one batch of
+replays on the compiled engine, then ``least_squares`` (trust region reflective, bounded) from the best three
+distinct members, its finite-difference Jacobian one batch too. Replays run :data:`FIT_T` = 10 s during the fit
+(t >= 5 s is one period of the reference: the costs differ by 1-3 % from 20 s runs, well inside SIGMA); the
+reported model is re-run at the scenario's own 20 s. Every evaluation is appended to a JSON Lines log: a killed
+identification reruns the same optimiser path and takes each known evaluation from the log, so it resumes to the
+same result.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .observers import OBSERVERS
+from .paper import paper_row
+from .scenarios import SCENARIOS, UNKNOWNS, MountUnknowns
+
+SIGMA = 0.1
+FAIL = 10.0
+FIT_T = 10.0
+PROBES = (380.0, 600.0)
+PEAK_BAND = (70.0, 80.0)
+PEAK_SEARCH = (50.0, 110.0)
+
+
+def paper_targets(observers=OBSERVERS) -> dict:
+    """Table 3's J_e (rad) and J_u (N^2 m^2) and the omega_o of each observer."""
+    rows = {o: paper_row(3, o) for o in observers}
+    return {o: {"omega_o": r["omega_o"], "J_e": r["J_e_1e-6"] * 1e-6, "J_u": r["J_u"]} for o, r in rows.items()}
+
+
+def _peak(t, e, t_from) -> float:
+    from .metrics import amplitude_spectrum
+
+    k = t >= t_from
+    w, amp = amplitude_spectrum(t[k], e[k])
+    band = (w >= PEAK_SEARCH[0]) & (w <= PEAK_SEARCH[1])
+    return float(w[band][np.argmax(amp[band])])
+
+
+class Problem:
+    """The residuals of the unknowns ``free`` (the others at ``fixed``, default nominal) against ``targets``
+    (default Table 3) for the observers ``fit``; evaluations are batched, cached and logged."""
+
+    def __init__(self, fit=OBSERVERS, free=None, fixed: dict | None = None, targets: dict | None = None,
+                 T: float = FIT_T, qualitative: bool = True, use_prior: bool = True, log=None, nthread=None):
+        from .observers import parse_name
+
+        self.fit = list(fit)
+        for o in self.fit:
+            parse_name(o)
+            if o not in OBSERVERS:
+                raise ValueError(f"--fit observer {o!r} is not allowed: one of Table 3's {', '.join(OBSERVERS)}")
+        if not self.fit:
+            raise ValueError("--fit is empty: name at least one of Table 3's observers")
+        self.free = list(UNKNOWNS) if free is None else list(free)
+        bad = [n for n in self.free if n not in UNKNOWNS]
+        if bad:
+            raise ValueError(f"unknown parameter(s) {bad}: known {', '.join(UNKNOWNS)}")
+        self.fixed = MountUnknowns(**(fixed or {}))
+        self.targets = targets if targets is not None else paper_targets(self.fit)
+        self.T, self.nthread = float(T), nthread
+        self.qualitative = qualitative and "am-reso" in self.fit
+        self.use_prior = bool(use_prior)
+        u = [UNKNOWNS[n] for n in self.free]
+        self.lower = np.array([math.log(v.low) if v.log else v.low for v in u])
+        self.upper = np.array([math.log(v.high) if v.log else v.high for v in u])
+        self.x0 = np.array([math.log(v.nominal) if v.log else v.nominal for v in u])
+        self.prior = np.array([v.prior for v in u])
+        self.cache: dict = {}
+        self.evaluations = 0
+        self.log_path = Path(log) if log is not None else None
+        if self.log_path is not None:
+            self._open_log()
+
+    # ------------------------------------------------------------------ parameters
+    def unknowns(self, x) -> MountUnknowns:
+        values = {n: getattr(self.fixed, n) for n in UNKNOWNS}
+        for n, v in zip(self.free, x):
+            values[n] = float(math.exp(v) if UNKNOWNS[n].log else v)
+            u = UNKNOWNS[n]  # exp(log(high)) can round just past the bound
+            values[n] = min(max(values[n], u.low), u.high)
+        return MountUnknowns(**values)
+
+    def config(self) -> dict:
+        return {"fit": self.fit, "free": self.free, "fixed": vars(self.fixed), "targets": self.targets,
+                "T": self.T, "qualitative": self.qualitative, "prior": self.use_prior, "sigma": SIGMA,
+                "probes": PROBES}
+
+    # ------------------------------------------------------------------ the log
+    def _open_log(self) -> None:
+        path = self.log_path
+        if path.is_dir():
+            raise ValueError(f"--log {path} is a folder: give a file")
+        if path.exists() and path.stat().st_size:
+            lines = path.read_text().splitlines()
+            try:
+                head = json.loads(lines[0])
+            except ValueError:
+                raise ValueError(f"{path}: not an identification log (its first line is no JSON)") from None
+            if head.get("config") != json.loads(json.dumps(self.config())):
+                raise ValueError(f"{path} is the log of another identification (other --fit, parameters or "
+                                 f"targets): give a new --log, or delete it to start over")
+            for line in lines[1:]:
+                try:
+                    row = json.loads(line)
+                except ValueError:  # a line cut short by a kill: that evaluation is simply redone
+                    continue
+                self.cache[tuple(row["x"])] = row
+            path.write_text("".join(line + "\n" for line in lines if _is_json(line)))
+        else:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({"config": self.config()}) + "\n")
+
+    def _append(self, rows: list[dict]) -> None:
+        if self.log_path is not None:
+            with open(self.log_path, "a") as fh:
+                for row in rows:
+                    fh.write(json.dumps(row) + "\n")
+                fh.flush()
+
+    # ------------------------------------------------------------------ evaluation
+    def runs(self, u: MountUnknowns, T: float | None = None) -> list[dict]:
+        """The replays that evaluate ``u``: each fitted observer at its omega_o (AM RESO with its trace), and AM
+        RESO at the probe bandwidths."""
+        scn = u.scenario()
+        ov = {"T": T or self.T}
+        runs = [{"observer": o, "omega_o": self.targets[o]["omega_o"], "scenario": scn, "overrides": ov,
+                 "record": o == "am-reso" and self.qualitative} for o in self.fit]
+        if self.qualitative:
+            runs += [{"observer": "am-reso", "omega_o": w, "scenario": scn, "overrides": ov} for w in PROBES]
+        return runs
+
+    def evaluate(self, X) -> list[dict]:
+        """Rows (residuals, loss, costs) for the parameter vectors ``X`` (one per row), one batch of replays for
+        those not yet known."""
+        from .replay import replay_many
+
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        keys = [tuple(float(v) for v in x) for x in X]
+        todo = [k for k in dict.fromkeys(keys) if k not in self.cache]
+        if todo:
+            runs = [self.runs(self.unknowns(k)) for k in todo]
+            flat = replay_many([r for rs in runs for r in rs], nthread=self.nthread)
+            rows, j = [], 0
+            for k, rs in zip(todo, runs):
+                rows.append(self._row(k, flat[j:j + len(rs)]))
+                j += len(rs)
+            self.evaluations += len(todo)
+            for row in rows:
+                self.cache[tuple(row["x"])] = row
+            self._append(rows)
+        return [self.cache[k] for k in keys]
+
+    def _row(self, x, results) -> dict:
+        r, costs = [], {}
+        base = None
+        for o, res in zip(self.fit, results):
+            tgt = self.targets[o]
+            if res.costs is None:
+                r += [FAIL, FAIL]
+                costs[o] = {"status": res.status}
+                continue
+            c = res.costs
+            r += [math.log(c["J_e"] / tgt["J_e"]) / SIGMA, math.log(c["J_u"] / tgt["J_u"]) / SIGMA]
+            costs[o] = {"J_e": c["J_e"], "J_u": c["J_u"], "status": res.status}
+            if o == "am-reso":
+                base = res
+        row = {"x": list(x), "costs": costs}
+        if self.qualitative:
+            if base is not None and base.status == "ok":
+                peak = _peak(base.t, base.signals["e"], base.run["scenario"].t_from)
+                r.append(max(0.0, PEAK_BAND[0] - peak, peak - PEAK_BAND[1]) / 2.5)
+                row["peak"] = peak
+            else:
+                r.append(FAIL)
+            probes = results[len(self.fit):]
+            j450 = costs.get("am-reso", {}).get("J_e", math.inf)
+            destab = any(p.status != "ok" or p.costs["J_e"] > 3.0 * j450 for p in probes)
+            r.append(0.0 if destab else 2.0)
+            row["destabilised"] = destab
+            row["probes"] = [p.status if p.costs is None else p.costs["J_e"] for p in probes]
+        if self.use_prior:
+            r += list((np.asarray(x) - self.x0) / self.prior)
+        row["residuals"] = r
+        row["loss"] = 0.5 * float(np.dot(r, r))
+        return row
+
+    def residuals(self, x) -> np.ndarray:
+        return np.array(self.evaluate(x)[0]["residuals"])
+
+    def jacobian(self, x, step: float = 1e-2) -> np.ndarray:
+        """Finite differences, every column in one batch; the step is a share of each parameter's range (the
+        friction makes the costs rough on a fine scale), backwards where a forward step would leave the bounds."""
+        x = np.asarray(x, dtype=float)
+        h = step * (self.upper - self.lower)
+        h = np.where(x + h <= self.upper, h, -h)
+        r = np.array([row["residuals"] for row in self.evaluate(np.vstack([x, x + np.diag(h)]))])
+        return (r[1:] - r[0]).T / h
+
+
+def _is_json(line: str) -> bool:
+    try:
+        json.loads(line)
+        return True
+    except ValueError:
+        return False
+
+
+def identify(problem: Problem, maxiter: int = 40, popsize: int = 4, seed: int = 0, starts: int = 3,
+             polish_nfev: int = 15, progress: bool = True) -> dict:
+    """Run the identification; returns the report (see :func:`report`)."""
+    from scipy.optimize import differential_evolution, least_squares
+
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=maxiter + 1 + starts, desc="identify", unit="gen")
+
+    def loss(X):  # differential_evolution's vectorised form: parameters down the rows
+        return np.array([row["loss"] for row in problem.evaluate(np.asarray(X).T)])
+
+    def step(*_):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(best=f"{min(r['loss'] for r in problem.cache.values()):.3g}",
+                            evals=len(problem.cache))
+
+    de = differential_evolution(loss, list(zip(problem.lower, problem.upper)), x0=problem.x0, maxiter=maxiter,
+                                popsize=popsize, seed=seed, polish=False, vectorized=True, updating="deferred",
+                                tol=1e-3, callback=step)
+    step()
+    ranked = sorted(problem.cache.values(), key=lambda r: r["loss"])
+    seeds = []
+    for row in ranked:  # the best distinct members: at least 5 % of the range apart
+        x = np.array(row["x"])
+        if all(np.max(np.abs(x - s) / (problem.upper - problem.lower)) > 0.05 for s in seeds):
+            seeds.append(x)
+        if len(seeds) == starts:
+            break
+    polished = []
+    for x in seeds:
+        ls = least_squares(problem.residuals, x, jac=problem.jacobian, bounds=(problem.lower, problem.upper),
+                           max_nfev=polish_nfev, x_scale=problem.upper - problem.lower, method="trf")
+        polished.append({"start": x.tolist(), "x": ls.x.tolist(), "cost": float(ls.cost), "status": ls.status,
+                         "message": ls.message, "nfev": ls.nfev})
+        step()
+    if bar is not None:
+        bar.close()
+    best = min(problem.cache.values(), key=lambda r: r["loss"])
+    return {"best": best, "de": {"nit": int(de.nit), "nfev": int(de.nfev), "message": str(de.message),
+                                 "fun": float(de.fun)}, "polish": polished,
+            "evaluations": len(problem.cache), "simulated": problem.evaluations,
+            "wall_s": time.perf_counter() - t0}
+
+
+def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
+    """The identification file: the best unknowns, their residuals, Table 3 at the scenario's own T for all six
+    observers (fitted or predicted), the optimiser's report, and the uncertainty: every evaluated vector whose
+    loss is within ``margin`` of the best (default: half the 68 % quantile of chi-square with as many degrees of
+    freedom as free parameters), with Table 3's ranges over that set and the share in which AM RESO at 450 runs
+    without saturating."""
+    from scipy.stats import chi2
+
+    from .replay import replay_many
+
+    best = result["best"]
+    u = problem.unknowns(best["x"])
+    margin = 0.5 * float(chi2.ppf(0.68, len(problem.free))) if margin is None else margin
+    T = SCENARIOS["mount-estimated"].T
+    targets = paper_targets()
+    runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": u.scenario(), "overrides": {"T": T},
+             "record": o == "am-reso"} for o in OBSERVERS]
+    table = {}
+    for o, res in zip(OBSERVERS, replay_many(runs, nthread=problem.nthread)):
+        row = {"status": res.status, "fitted": o in problem.fit, "paper_J_e": targets[o]["J_e"],
+               "paper_J_u": targets[o]["J_u"]}
+        if res.costs is not None:
+            row.update(J_e=res.costs["J_e"], J_u=res.costs["J_u"],
+                       J_e_error=res.costs["J_e"] / targets[o]["J_e"] - 1,
+                       J_u_error=res.costs["J_u"] / targets[o]["J_u"] - 1)
+            if o == "am-reso" and res.status == "ok":
+                row["spectrum_peak"] = _peak(res.t, res.signals["e"], SCENARIOS["mount-estimated"].t_from)
+        table[o] = row
+    near = [r for r in problem.cache.values() if r["loss"] <= best["loss"] + margin]
+    ranges = {}
+    for o in problem.fit:
+        for key in ("J_e", "J_u"):
+            vals = [r["costs"][o][key] for r in near if key in r["costs"].get(o, {})]
+            if vals:
+                ranges[f"{o} {key}"] = [min(vals), max(vals)]
+    params = {n: [min(getattr(problem.unknowns(r["x"]), n) for r in near),
+                  max(getattr(problem.unknowns(r["x"]), n) for r in near)] for n in problem.free}
+    stable = [r["costs"].get("am-reso", {}).get("status") == "ok" for r in near] if "am-reso" in problem.fit else []
+    return {"unknowns": {n: getattr(u, n) for n in UNKNOWNS}, "free": problem.free, "fit": problem.fit,
+            "loss": best["loss"], "residuals": dict(zip(_residual_names(problem), best["residuals"])),
+            "table3": table, "optimiser": {k: v for k, v in result.items() if k != "best"},
+            "uncertainty": {"margin": margin, "members": len(near), "parameters": params, "table3_fit_T": ranges,
+                            "am_reso_450_stable_share": (sum(stable) / len(stable)) if stable else None},
+            "fit_T": problem.T, "sigma": SIGMA, "bounds": {n: [UNKNOWNS[n].low, UNKNOWNS[n].high] for n in UNKNOWNS}}
+
+
+def _residual_names(problem: Problem) -> list[str]:
+    names = [f"{o} {k}" for o in problem.fit for k in ("J_e", "J_u")]
+    if problem.qualitative:
+        names += ["am-reso spectrum peak", "am-reso destabilises somewhere"]
+    return names + ([f"prior {n}" for n in problem.free] if problem.use_prior else [])
