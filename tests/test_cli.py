@@ -29,7 +29,40 @@ def test_simulate_json_with_overrides_and_seeds(capsys):
     rows = run_json(capsys, "simulate", "--scenario", "sim-noisy", "--observer", "reso", "--omega-o", "31.52",
                     "--set", "T=10", "--seeds", "3")
     assert KEYS | {"J_u_std"} <= set(rows[0])
-    assert rows[0]["omega_o"] == 31.52
+    assert rows[0]["omega_o"] == 31.52 and rows[0]["cost_dt"] == 1e-3
+
+
+def test_table_reports_each_cost_grid(capsys):
+    assert main(["table", "2", "--seeds", "2", "--set", "T=8"]) == 0
+    note = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "Simpson" in note and "eso3 0.143 ms" in note and "reso 1 ms" in note  # eso3's fastest pole: 672 rad/s
+
+
+def test_help_and_import_load_neither_scipy_nor_mujoco():
+    """The console script's --help and ``import adrc_mj`` load no heavy module; the package's names, its
+    submodules and the gymnasium env still resolve on first use."""
+    code = """if True:
+        import sys
+        from adrc_mj.cli import main
+        try:
+            main(["--help"])
+        except SystemExit:
+            pass
+        import gymnasium
+        assert "adrc_mj/TelescopeMount-v0" in gymnasium.registry
+        heavy = [m for m in ("scipy", "mujoco", "matplotlib", "numba") if m in sys.modules]
+        assert not heavy, heavy
+        import adrc_mj
+        assert adrc_mj.simulate("sim-clean", "eso5", trace=False).costs["J_u"] > 0
+        assert len(adrc_mj.OBSERVERS) == 6 and adrc_mj.linear.CHUNK and "tune" in dir(adrc_mj)
+        try:
+            adrc_mj.no_such_name
+        except AttributeError as err:
+            assert "no_such_name" in str(err)
+        else:
+            raise AssertionError("no AttributeError")
+    """
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
 
 
 def test_bad_input_exits_2_naming_the_value(capsys):
