@@ -93,16 +93,29 @@ def _mount_line(row, paper):
             f"| {row['J_u_int']:.2f} | {row['status']} |")
 
 
+def _mount_model(name):
+    """``--model``: ``identified`` (the committed fit, the default), ``estimated`` (the hand estimates) or the
+    path of an ``adrc-mj identify`` file."""
+    from .scenarios import SCENARIOS, load_identified
+
+    if name in ("identified", "estimated"):
+        return SCENARIOS["mount" if name == "identified" else "mount-estimated"]
+    return load_identified(name)
+
+
 def cmd_table(args):
     from .expectation import expected_costs
     from .observers import OBSERVERS
     from .simulation import simulate
-    from .sweep import evaluate
     from .tuning import tune
     table = TABLES[args.number]
     scenario = table["scenario"]
     overrides = _overrides(args.set)
     mount = args.number == 3
+    if args.model is not None:
+        if not mount:
+            raise ValueError("--model is for Table 3: the mount's model (identified, estimated or an identify file)")
+        scenario = _mount_model(args.model)
     if mount and (args.tune or args.expected):
         raise ValueError(f"--{'tune' if args.tune else 'expected'} is for Tables 1-2: Table 3's observers were "
                          f"tuned by hand on the real mount, whose friction and saturation are not linear-Gaussian")
@@ -125,10 +138,14 @@ def cmd_table(args):
                       f"(difference)\n")
             print("| observer | omega_o | J_e | J_u | J_f | J_f_true |\n|---|---|---|---|---|---|", flush=True)
     rows = []
+    if mount:  # the six replays (times the seeds) as one compiled batch
+        from .sweep import evaluate_mount
+        batch = dict(zip(OBSERVERS, evaluate_mount(scenario, [(o, paper_row(3, o)["omega_o"]) for o in OBSERVERS],
+                                                   overrides, seeds)))
     for obs in OBSERVERS:
         paper = paper_row(args.number, obs)
         if mount:
-            row = evaluate("mount", obs, paper["omega_o"], overrides, seeds)
+            row = batch[obs]
             line = _mount_line(row, paper)
         else:
             omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected) if args.tune \
@@ -353,6 +370,8 @@ def main(argv=None):
     p.add_argument("--tune", action="store_true", help="tune each omega_o to the common J_e = 0.01")
     p.add_argument("--expected", action="store_true",
                    help="expected costs and one-run std in closed form (no Monte Carlo)")
+    p.add_argument("--model", default=None,
+                   help="Table 3's mount: identified (default), estimated, or an `adrc-mj identify` file")
     common(p)
     p.set_defaults(func=cmd_table)
 
@@ -415,8 +434,8 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="the identification file (JSON), e.g. models/identified.json")
     p.add_argument("--log", default=None, help="JSON Lines log of every evaluation (default: OUT with .log.jsonl)")
     p.add_argument("--backend", default="local", help="where the replays run (local: the compiled engine)")
-    p.add_argument("--maxiter", type=int, default=40, help="differential-evolution generations (default 40)")
-    p.add_argument("--popsize", type=int, default=4, help="population per free parameter (default 4)")
+    p.add_argument("--maxiter", type=int, default=30, help="differential-evolution generations (default 30)")
+    p.add_argument("--popsize", type=int, default=3, help="population per free parameter (default 3)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_identify)

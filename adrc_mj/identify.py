@@ -226,8 +226,8 @@ def _is_json(line: str) -> bool:
         return False
 
 
-def identify(problem: Problem, maxiter: int = 40, popsize: int = 4, seed: int = 0, starts: int = 3,
-             polish_nfev: int = 15, progress: bool = True) -> dict:
+def identify(problem: Problem, maxiter: int = 30, popsize: int = 3, seed: int = 0, starts: int = 2,
+             polish_nfev: int = 6, progress: bool = True) -> dict:
     """Run the identification; returns the report (see :func:`report`)."""
     from scipy.optimize import differential_evolution, least_squares
 

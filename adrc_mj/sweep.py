@@ -1,32 +1,52 @@
 """Sweeps: the grid observers x omega_o x seeds x overrides, run on all cores or a cluster, written as it goes.
 
-Each run is one :func:`evaluate` call, independent of the others, so the grid is an embarrassingly parallel map
-of :func:`run_one`: joblib's ``Parallel`` with ``loky`` processes (``local``) or a Dask distributed client
-(``dask``), or Ray tasks (``ray``), results taken in completion order. Each row is appended to a
-JSON-lines file and flushed the moment its run finishes, so a crash or Ctrl-C loses only the runs in flight, and
-running the same sweep again skips every run already in the file.
+Each linear run is one :func:`evaluate` call, independent of the others, so that part of the grid is an
+embarrassingly parallel map of :func:`run_one`: joblib's ``Parallel`` with ``loky`` processes (``local``) or a
+Dask distributed client (``dask``), or Ray tasks (``ray``), results taken in completion order. Mount runs go to
+the compiled engine in batches of :data:`MOUNT_BATCH` (:func:`mount_rows`), one batch per task. Each row is appended to a
+JSON-lines file and written the moment its run finishes, so a crash or Ctrl-C loses only the runs in flight, and
+running the same sweep again skips every run already in the file. A grid point whose run raises is a row with
+its status too. The file is locked while a sweep writes it: a second sweep on it is refused (its rows would
+duplicate the first one's). Only the sweep that writes a file repairs a last line cut short; readers skip it.
 """
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import itertools
 import json
 import math
+import numbers
 import os
 import socket
+import stat
 import tempfile
 import threading
 import time
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from .observers import Unstable, parse_name
 from .scenarios import get_scenario
+from .validation import check_budget, check_number, check_seed
 
 BACKENDS = ("local", "dask", "ray")
 FIELDS = ("scenario", "observer", "omega_o", "seed", "overrides", "status", "J_e", "J_u", "J_f", "J_f_true",
           "wall_s")
+# Memory per run of a grid: the Run, its key in the set of done runs, and its row when read back to resume
+# (measured: about 250 bytes for the first two, 1-1.5 kB for a row).
+BYTES_PER_RUN = 2048
+MAX_LINE = 2**20  # a row is under 1 kB; a longer line is no row, and is not read whole into memory
+JOBS_PER_CORE = 4  # local workers beyond the cores only cost memory (each process holds the simulator)
+MOUNT_BATCH = 64  # mount runs per compiled batch: enough to keep every core busy, few enough to lose on a kill
+
+
+class CutRowWarning(UserWarning):
+    """A sweep file's last line is cut short (its run was interrupted while writing it, or is being written
+    now): a reader skips it; only the sweep that writes the file removes it."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +97,7 @@ def parse_omegas(text: str) -> list[float]:
             raise ValueError(f"--omega-o {text!r}: START and STOP must be numbers and N an integer") from None
         if n < 1 or not (0 < start and 0 < stop) or (n > 1 and start == stop):
             raise ValueError(f"--omega-o {text!r}: need START, STOP > 0, START != STOP and N >= 1")
+        check_budget(f"--omega-o {text!r} ({n:,} values, each at least one run)", n, BYTES_PER_RUN)
         values = np.geomspace(start, stop, n) if spacing == "log" else np.linspace(start, stop, n)
     else:
         try:
@@ -94,15 +115,27 @@ def parse_omegas(text: str) -> list[float]:
 
 def grid(scenario: str, observers, omegas, seeds, overrides: dict | None = None) -> list[Run]:
     """The runs of the cartesian product. ``overrides`` maps a key to one value or a list of values (each list
-    is one more axis of the grid). Every observer name and override value is checked before anything runs."""
-    observers, omegas, seeds = list(observers), [float(w) for w in omegas], [int(s) for s in seeds]
+    is one more axis of the grid). Every observer name, omega_o, seed and override value is checked, and the
+    grid's memory (:data:`BYTES_PER_RUN` a run) is checked against ``ADRC_MJ_MAX_MEMORY``, before anything runs."""
+    for name, axis, example in (("observers", observers, "['eso3', 'reso']"), ("omegas", omegas, "[80, 140]"),
+                                ("seeds", seeds, "range(5)")):
+        if not isinstance(axis, (list, tuple, range, np.ndarray)):  # a string would be a list of letters
+            raise ValueError(f"{name}={axis!r} is not allowed: a list (or range) of values, e.g. {example}")
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ValueError(f"overrides={overrides!r} is not allowed: a dict of keys to a value or a list of values")
+    axes = [[(k, _value(v)) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
+            for k, vs in sorted((overrides or {}).items())]
+    n_combos = math.prod(len(a) for a in axes)
+    n_runs = len(observers) * len(omegas) * len(seeds) * n_combos
+    check_budget(f"the sweep grid of {len(observers):,} observers x {len(omegas):,} omega_o x {len(seeds):,} seeds "
+                 f"x {n_combos:,} override sets ({n_runs:,} runs)", n_runs, BYTES_PER_RUN)
     for name, axis in (("observers", observers), ("omega_o", omegas), ("seeds", seeds)):
-        if not axis:
+        if not len(axis):
             raise ValueError(f"the sweep's {name} are empty: the grid has no runs")
     for obs in observers:
         parse_name(obs)
-    axes = [[(k, _value(v)) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
-            for k, vs in sorted((overrides or {}).items())]
+    omegas = [check_number("omega_o", w, 0, strict=True) for w in omegas]
+    seeds = [check_seed(s) for s in seeds]
     combos = [tuple(c) for c in itertools.product(*axes)]
     for combo in combos:
         get_scenario(scenario, dict(combo))  # a bad key or value fails now, naming it
@@ -130,9 +163,14 @@ def evaluate(scenario, observer: str, omega_o: float, overrides: dict | None = N
 
 
 def run_one(run: Run) -> dict:
-    """Evaluate one run; the row carries everything needed to resume and to plot."""
+    """Evaluate one run; the row carries everything needed to resume and to plot. A run that raises (omega_o =
+    1e12 overflows, a linear ``controller.tau_max`` is reached, MuJoCo gives up) is a row whose status is the
+    error: one grid point must not abort the sweep, and a rerun skips it like any other done run."""
     start = time.perf_counter()
-    row = evaluate(run.scenario, run.observer, run.omega_o, dict(run.overrides), seeds=(run.seed,))
+    try:
+        row = evaluate(run.scenario, run.observer, run.omega_o, dict(run.overrides), seeds=(run.seed,))
+    except (ValueError, ArithmeticError, RuntimeError) as err:  # not MemoryError, OSError, Ctrl-C: not results
+        row = {"status": f"error: {err}"}
     out = {"scenario": run.scenario, "observer": run.observer, "omega_o": float(run.omega_o), "seed": run.seed,
            "overrides": dict(run.overrides)}
     out.update({k: row.get(k) for k in FIELDS if k not in out and k != "wall_s"})
@@ -141,36 +179,135 @@ def run_one(run: Run) -> dict:
     return out
 
 
-def read_rows(path) -> list[dict]:
-    """The rows of a sweep file. A last line cut short (a run killed while writing) is dropped from the file, so
-    that run is simply done again; any other unreadable line is an error naming it."""
-    if not os.path.exists(path):
+def _why(err: OSError, path: str) -> str:
+    """An OSError's reason, with the path it concerns where that is not ``path`` itself (a parent folder)."""
+    other = err.filename is not None and os.fspath(err.filename) != path
+    return (err.strerror or str(err)) + (f" ({err.filename})" if other else "")
+
+
+def _is_sweep_file(path: str) -> bool:
+    """True for an existing regular file, False when nothing is there; OSError naming ``path`` for a folder, a
+    device, a pipe or a socket (reading /dev/full or /dev/zero would never end, a pipe would block)."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return False
+    except OSError as err:
+        raise OSError(f"cannot use {path!r} as a sweep file: {_why(err, path)}") from None
+    if stat.S_ISDIR(mode):
+        raise OSError(f"{path!r} is a folder, not a sweep file: give a file name, e.g. "
+                      f"{os.path.join(path, 'sweep.jsonl')!r}")
+    if not stat.S_ISREG(mode):
+        raise OSError(f"{path!r} is not a regular file (a device, pipe or socket): a sweep file must be one")
+    return True
+
+
+def _row_problem(row) -> str | None:
+    """What makes a decoded line no sweep row (as :func:`run_one` writes them), or None."""
+    if not isinstance(row, dict):
+        return "not a JSON object"
+    missing = [k for k in ("scenario", "observer", "omega_o", "seed") if k not in row]
+    if missing:
+        return f"needs scenario, observer, omega_o and seed; no {', '.join(missing)}"
+    for key, value in row.items():
+        number = isinstance(value, numbers.Real) and not isinstance(value, bool)
+        if key in ("scenario", "observer", "status"):
+            ok, want = isinstance(value, str), "a string"
+        elif key == "overrides":
+            ok, want = isinstance(value, dict), "an object"
+        elif key == "seed":
+            ok, want = isinstance(value, int) and not isinstance(value, bool) and value >= 0, "an integer >= 0"
+        elif key == "omega_o":
+            ok, want = number and value > 0, "a number > 0"
+        elif key in FIELDS or key == "saturated":  # what the plots and the exports compute with
+            ok, want = number or value is None, "a number or null"
+        else:  # further columns (the mount's extra costs) pass as they are
+            ok, want = True, ""
+        if not ok:
+            return f"{key}={value!r}, expected {want}"
+    return None
+
+
+def read_rows(path, repair: bool = False) -> list[dict]:
+    """The rows of a sweep file (none if it does not exist). A last line cut short (a run killed while writing
+    it, or a sweep writing it now) is skipped with a :class:`CutRowWarning`; with ``repair`` (the sweep that owns
+    the file, holding its lock) it is removed instead, so that run is simply done again, and a last row whose
+    newline was never written gets it. Any other line that is no sweep row is a ValueError naming the file and
+    the line; a folder, a device or an unreadable file is an OSError naming it."""
+    path = os.fspath(path)
+    if not _is_sweep_file(path):
         return []
-    with open(path, "rb") as fh:
-        data = fh.read()
-    lines = data.split(b"\n")
-    rows, good = [], 0
-    for i, line in enumerate(lines):
-        if not line.strip():
-            good += len(line) + 1
-            continue
+    rows, cut, unterminated = [], None, False
+    try:
+        with open(path, "rb") as fh:
+            for number in itertools.count(1):
+                start = fh.tell()
+                line = fh.readline(MAX_LINE + 1)
+                if not line:
+                    break
+                unterminated = not line.endswith(b"\n")
+                if unterminated and len(line) > MAX_LINE:
+                    raise ValueError(f"{path}: line {number} is longer than {MAX_LINE >> 20} MiB: not a sweep file "
+                                     f"(one short JSON row a line)")
+                if not line.strip():
+                    continue
+                try:
+                    row = json.loads(line)
+                except ValueError:  # not JSON, or not even UTF-8 text
+                    if unterminated:  # the last line, its write interrupted
+                        cut = (number, start)
+                        break
+                    raise ValueError(f"{path}: line {number} is not JSON: not a sweep file? {line[:80]!r}") from None
+                problem = _row_problem(row)
+                if problem:
+                    raise ValueError(f"{path}: line {number} is not a sweep row ({problem}): {line[:80]!r}")
+                rows.append(row)
+    except OSError as err:
+        raise OSError(f"cannot read the sweep file {path!r}: {_why(err, path)}") from None
+    if cut and not repair:
+        warnings.warn(CutRowWarning(f"{path}: line {cut[0]} is cut short (a run interrupted while writing it, or "
+                                    f"being written now): skipped"), stacklevel=2)
+    elif repair and (cut or unterminated):
         try:
-            row = json.loads(line)
-            if not isinstance(row, dict) or not {"scenario", "observer", "omega_o", "seed"} <= set(row):
-                raise ValueError(f"{path}: line {i + 1} is not a sweep row (needs scenario, observer, omega_o and "
-                                 f"seed): {line[:80]!r}")
-            rows.append(row)
-        except json.JSONDecodeError:
-            if i == len(lines) - 1:  # the interrupted write: no newline after it
-                with open(path, "r+b") as fh:
-                    fh.truncate(good)
-                break
-            raise ValueError(f"{path}: line {i + 1} is not a JSON object: {line[:80]!r}") from None
-        good += len(line) + 1
-    if lines[-1].strip() and good > len(data):  # a whole last row whose newline was never written
-        with open(path, "ab") as fh:
-            fh.write(b"\n")
+            with open(path, "r+b") as fh:
+                if cut:
+                    fh.truncate(cut[1])
+                else:
+                    fh.seek(0, os.SEEK_END)
+                    fh.write(b"\n")
+        except OSError as err:
+            raise OSError(f"cannot repair the last line of the sweep file {path!r}: {_why(err, path)}") from None
     return rows
+
+
+@contextlib.contextmanager
+def _locked(path: str):
+    """``path`` opened for appending and locked, so that a second sweep on it is refused: it would run and
+    append every run the first one has not written yet."""
+    _is_sweep_file(path)
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        # unbuffered: each row is one write, and a write that fails fails there, not once more at close
+        fh = open(path, "ab", buffering=0)
+    except OSError as err:
+        raise OSError(f"cannot write the sweep file {path!r}: {_why(err, path)}") from None
+    with fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OSError(f"{path!r} is being written by another sweep (it holds the file's lock): let that one "
+                          f"finish, or give another --out") from None
+        yield fh
+
+
+def _append(fh, path: str, row: dict) -> None:
+    data = (json.dumps(row) + "\n").encode()
+    try:
+        while data:
+            data = data[fh.write(data):]
+    except OSError as err:
+        raise OSError(f"cannot write to the sweep file {path!r}: {_why(err, path)}; the rows written before are "
+                      f"kept, so the same command resumes once that is fixed") from None
 
 
 def _reachable(address: str, what: str, timeout: float = 5.0):
@@ -258,20 +395,107 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
             ray.shutdown()
 
 
+def _is_mount(scenario) -> bool:
+    from .scenarios import MountScenario
+    return isinstance(get_scenario(scenario), MountScenario)
+
+
+def mount_rows(runs: list[Run]) -> list[dict]:
+    """Rows of mount runs (of one scenario or several), each scenario's runs replayed as one compiled batch."""
+    from .replay import replay_many
+    rows = [None] * len(runs)
+    by_scenario: dict = {}
+    for k, r in enumerate(runs):
+        by_scenario.setdefault(r.scenario, []).append(k)
+    for scenario, ks in by_scenario.items():
+        start = time.perf_counter()
+        results = replay_many([{"observer": runs[k].observer, "omega_o": runs[k].omega_o, "seed": runs[k].seed,
+                                "overrides": dict(runs[k].overrides)} for k in ks], scenario=scenario)
+        wall = (time.perf_counter() - start) / len(ks)
+        for k, res in zip(ks, results):
+            r = runs[k]
+            row = {"scenario": r.scenario, "observer": r.observer, "omega_o": float(r.omega_o), "seed": r.seed,
+                   "overrides": dict(r.overrides), **_replay_status(res), "wall_s": wall}
+            rows[k] = {**{f: row.get(f) for f in FIELDS}, **row}
+    return rows
+
+
+def evaluate_mount(scenario, items, overrides: dict | None = None, seeds=(0,)) -> list[dict]:
+    """:func:`evaluate` for several ``(observer, omega_o)`` of a mount scenario, all seeds in one batch: a row each,
+    costs averaged over the seeds (and ``_std`` with several), the status of the first seed that did not finish."""
+    combo = tuple(sorted((overrides or {}).items()))
+    runs = [Run(scenario, o, float(w), int(s), combo) for o, w in items for s in seeds]
+    rows = mount_rows(runs)
+    out = []
+    for j, (o, w) in enumerate(items):
+        mine = rows[j * len(seeds):(j + 1) * len(seeds)]
+        row = {"observer": o, "omega_o": float(w)}
+        bad = [r for r in mine if r.get("J_e") is None]
+        if bad:
+            out.append({**row, "status": bad[0]["status"]})
+            continue
+        for key in ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated"):
+            values = [r[key] for r in mine]
+            row[key] = float(np.mean(values))
+            if len(seeds) > 1:
+                row[key + "_std"] = float(np.std(values))
+        row["status"] = (f"torque saturated {100 * row['saturated']:.0f} % of the time" if row["saturated"]
+                         else "ok")
+        out.append(row)
+    return out
+
+
+def _replay_status(res) -> dict:
+    """A replay's costs and the status words of :func:`evaluate`."""
+    if res.status == "unstable":
+        return {"status": "observer unstable"}
+    if res.status == "diverged":
+        return {"status": res.error.split(" (")[0]}
+    if res.status == "failed":
+        return {"status": f"error: {res.error}"}
+    sat = res.costs["saturated"]
+    return {**res.costs, "status": f"torque saturated {100 * sat:.0f} % of the time" if sat else "ok"}
+
+
+def run_batch(runs: list[Run]) -> list[dict]:
+    """The rows of a task: one linear run, or up to :data:`MOUNT_BATCH` mount runs as one compiled batch."""
+    if len(runs) == 1 and not _is_mount(runs[0].scenario):
+        return [run_one(runs[0])]
+    return mount_rows(runs)
+
+
+def _tasks(todo: list[Run]) -> list[list[Run]]:
+    mount = [r for r in todo if _is_mount(r.scenario)]
+    linear = [[r] for r in todo if not _is_mount(r.scenario)]
+    return linear + [mount[i:i + MOUNT_BATCH] for i in range(0, len(mount), MOUNT_BATCH)]
+
+
 def _results(todo: list[Run], backend: str):
-    """Rows in completion order, from joblib's ``Parallel`` under the active backend. joblib's Ray backend can
-    neither stream results nor keep its pool between calls (about 1.4 s each), so Ray gets its own futures:
-    one task per run, taken as they finish."""
+    """Rows in completion order. Linear runs are joblib tasks under the active backend, one run each; mount runs
+    go in batches of :data:`MOUNT_BATCH` to the compiled engine, which threads over a batch by itself: locally
+    they run in this process (worker processes would only split the cores it already uses), on Dask and Ray one
+    batch per task. joblib's Ray backend can neither stream results nor keep its pool between calls (about 1.4 s
+    each), so Ray gets its own futures, taken as they finish."""
     import joblib
+    tasks = _tasks(todo)
+    if backend == "local":
+        linear = [t[0] for t in tasks if len(t) == 1 and not _is_mount(t[0].scenario)]
+        for t in tasks:
+            if len(t) > 1 or _is_mount(t[0].scenario):
+                yield from mount_rows(t)
+        if linear:
+            yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_one)(r) for r in linear)
+        return
     if backend != "ray":
-        yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_one)(r) for r in todo)
+        for rows in joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_batch)(t) for t in tasks):
+            yield from rows
         return
     import ray
-    task = ray.remote(num_cpus=1)(run_one)
-    pending = [task.remote(r) for r in todo]
+    task = ray.remote(num_cpus=1)(run_batch)
+    pending = [task.remote(t) for t in tasks]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
-        yield ray.get(ready[0])
+        yield from ray.get(ready[0])
 
 
 def sweep(runs: list[Run], out, backend: str = "local", address: str | None = None, n_jobs: int | None = None,
@@ -281,20 +505,25 @@ def sweep(runs: list[Run], out, backend: str = "local", address: str | None = No
     from tqdm import tqdm
     if not runs:
         raise ValueError("the sweep's grid is empty: no runs")
-    if n_jobs is not None and n_jobs < 1:
-        raise ValueError(f"n_jobs={n_jobs} is not allowed: at least 1 worker")
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    have = {_key_of(r) for r in read_rows(out)}
-    todo = [r for r in runs if r.key not in have]
+    if n_jobs is not None:
+        cores = os.cpu_count() or 1
+        high = math.inf if address else JOBS_PER_CORE * cores  # a cluster at an address has its own workers
+        if isinstance(n_jobs, bool) or not isinstance(n_jobs, numbers.Integral) or not 1 <= n_jobs <= high:
+            raise ValueError(f"n_jobs={n_jobs!r} is not allowed: an integer number of workers >= 1" +
+                             (f" and <= {high} ({JOBS_PER_CORE} per core of the {cores} here: more only cost "
+                              f"memory)" if address is None else ""))
+    path = os.fspath(out)
     done = 0
-    if todo:
-        with _backend(backend, address, n_jobs), open(out, "a") as fh, \
-                tqdm(total=len(runs), initial=len(runs) - len(todo), disable=not progress, unit="run") as bar:
-            for row in _results(todo, backend):
-                fh.write(json.dumps(row) + "\n")
-                fh.flush()
-                done += 1
-                bar.update()
+    with _locked(path) as fh:
+        have = {_key_of(r) for r in read_rows(path, repair=True)}
+        todo = [r for r in runs if r.key not in have]
+        if todo:
+            with _backend(backend, address, n_jobs), \
+                    tqdm(total=len(runs), initial=len(runs) - len(todo), disable=not progress, unit="run") as bar:
+                for row in _results(todo, backend):
+                    _append(fh, path, row)
+                    done += 1
+                    bar.update()
     return {"done": done, "skipped": len(runs) - len(todo)}
 
 
@@ -304,24 +533,30 @@ def export(rows: list[dict], path) -> str:
     import csv
     if not rows:
         raise ValueError("no rows to export")
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise OSError(f"export to {path!r}: that is a folder; give a file name ending .csv or .parquet")
     keys = sorted({k for r in rows for k in r.get("overrides", {})})
     extra = sorted({k for r in rows for k in r} - set(FIELDS))
     columns = [c for c in FIELDS if c != "overrides"] + [f"set:{k}" for k in keys] + extra
     table = [{**{c: r.get(c) for c in columns if not c.startswith("set:")},
               **{f"set:{k}": r.get("overrides", {}).get(k) for k in keys}} for r in rows]
-    ext = os.path.splitext(str(path))[1].lower()
-    if ext == ".csv":
-        with open(path, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, columns)
-            writer.writeheader()
-            writer.writerows(table)
-    elif ext == ".parquet":
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise ValueError("Parquet export needs pyarrow: pip install pyarrow (or export to .csv)") from None
-        pq.write_table(pa.Table.from_pylist(table), path)
-    else:
-        raise ValueError(f"export to {path!r}: the extension must be .csv or .parquet")
-    return str(path)
+    ext = os.path.splitext(path)[1].lower()
+    try:
+        if ext == ".csv":
+            with open(path, "w", newline="") as fh:
+                writer = csv.DictWriter(fh, columns)
+                writer.writeheader()
+                writer.writerows(table)
+        elif ext == ".parquet":
+            try:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+            except ImportError:
+                raise ValueError("Parquet export needs pyarrow: pip install pyarrow (or export to .csv)") from None
+            pq.write_table(pa.Table.from_pylist(table), path)
+        else:
+            raise ValueError(f"export to {path!r}: the extension must be .csv or .parquet")
+    except OSError as err:  # a full disk, a read-only folder: the file is incomplete or absent
+        raise OSError(f"cannot write the export {path!r}: {_why(err, path)}") from None
+    return path

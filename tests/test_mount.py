@@ -381,3 +381,71 @@ def test_pd_tracks_the_slow_sine_with_friction_and_disturbance():
     err, _ = _pd_run(MountParams(), lambda t: A * math.sin(0.4 * math.pi * t), T=4.0)
     tail = err[1000:]
     assert np.sqrt(np.mean(tail**2)) < 0.05 * A
+
+
+# ----------------------------------------------------------------------------- identification physics
+def _lag_reference(commands, Ts, delay, tau_i, n=20000):
+    """Fine explicit integration of the delayed command through the current loop: the mean torque per period."""
+    dt = Ts / n
+    lag, out, prev = 0.0, [], 0.0
+    for u in commands:
+        acc = 0.0
+        for j in range(n):
+            v = prev if (j + 0.5) * dt < delay else u
+            lag += (v - lag) * (1 - math.exp(-dt / tau_i)) if tau_i else (v - lag)
+            acc += lag
+        out.append(acc / n)
+        prev = u
+    return np.array(out)
+
+
+@pytest.mark.parametrize("delay_share, tau_i", [(0.5, 0.0), (1.0, 0.0), (0.3, 3e-4), (0.8, 1e-4)])
+def test_computation_delay_holds_the_last_command_then_the_current_loop_lags(delay_share, tau_i):
+    commands = [10.0, -4.0, 7.0, 7.0, 0.0]
+    mt = Mount(replace(QUIET, delay=delay_share * 1e-3, tau_i=tau_i))
+    mt.reset()
+    got = []
+    for u in commands:
+        mt.step(u)
+        got.append(mt.tau_applied)
+    assert np.allclose(got, _lag_reference(commands, mt.Ts, delay_share * mt.Ts, tau_i), rtol=0, atol=2e-3)
+    if tau_i == 0.0:  # exact: the delay's share of the period still has the previous command
+        expect = [(1 - delay_share) * u + delay_share * p for u, p in zip(commands, [0.0] + commands[:-1])]
+        assert got == pytest.approx(expect, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.4, 1.0])
+def test_load_side_disturbance_is_a_torque_on_the_fork(share):
+    mt = Mount(replace(QUIET, disturbance=DisturbanceParams(amplitude=0.3, omega=46.9, phase=1.0,
+                                                             load_share=share)))
+    mt.reset()
+    mt.step(0.0)
+    m, d = mt.model, mt.data
+    t_last = (mt.n_substeps - 1) * mt.h
+    tau = 0.3 * math.sin(46.9 * t_last + 1.0)
+    expect = np.zeros(m.nv)  # a torque about z on the fork, through MuJoCo's own Jacobian, plus the motor's share
+    mujoco.mj_applyFT(m, d, np.zeros(3), np.array([0.0, 0.0, share * tau]), d.xpos[m.body("fork").id],
+                      m.body("fork").id, expect)
+    expect[m.joint("az_motor").dofadr[0]] += (1 - share) * tau
+    assert np.allclose(d.qfrc_applied, expect, rtol=1e-12, atol=1e-15)
+
+
+def test_axis_parameters_set_the_two_mass_mode_and_inertias():
+    from adrc_mj.mount import AxisParams, model_for
+    axis = AxisParams(J=32.0, load_share=0.35, mode=58.0, zeta=0.08)
+    m = model_for(MountParams(axis=axis))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    dofs = [m.joint("az_motor").dofadr[0], m.joint("az_flex").dofadr[0]]
+    M2 = M[np.ix_(dofs, dofs)]
+    K = np.diag([0.0, m.jnt_stiffness[m.joint("az_flex").id]])
+    C = np.diag([0.0, m.dof_damping[dofs[1]]])
+    assert M2[0, 0] == pytest.approx(32.0) and M2[1, 1] == pytest.approx(0.35 * 32.0)
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M2, K), -np.linalg.solve(M2, C)]])
+    lam = np.linalg.eigvals(A)
+    osc = lam[np.abs(lam.imag) > 1e-6][0]
+    assert abs(osc) == pytest.approx(58.0, rel=1e-9) and -osc.real / abs(osc) == pytest.approx(0.08, rel=1e-9)
+    assert model_for(MountParams()) is not m and model_for(MountParams(axis=axis)) is m  # cached per axis

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from adrc_mj import simulate
-from adrc_mj.sweep import export, grid, parse_omegas, read_rows, sweep
+from adrc_mj.sweep import CutRowWarning, export, grid, parse_omegas, read_rows, sweep
 
 pytest.importorskip("dask.distributed")
 SHORT = {"T": "6"}
@@ -64,7 +64,8 @@ def test_an_interrupted_file_resumes_with_only_the_cut_run_redone(tmp_path):
     sweep(runs, out, "local", n_jobs=1, progress=False)
     lines = out.read_text().splitlines(keepends=True)
     out.write_text("".join(lines[:3]) + lines[3][:25])  # killed while writing the fourth row
-    assert len(read_rows(out)) == 3
+    with pytest.warns(CutRowWarning, match="line 4 is cut short"):
+        assert len(read_rows(out)) == 3
     assert sweep(runs, out, "local", n_jobs=1, progress=False) == {"done": 3, "skipped": 3}
     assert len(read_rows(out)) == 6
     out.write_text(out.read_text().rstrip("\n"))  # killed between a row and its newline
@@ -172,3 +173,16 @@ def test_ray_gives_the_same_numbers(tmp_path):
     assert all(a[k]["J_u"] == b[k]["J_u"] and a[k]["J_e"] == b[k]["J_e"] for k in a)
     with pytest.raises(ValueError, match="cannot reach the Ray cluster at --address '127.0.0.1:9'"):
         sweep(runs, tmp_path / "x.jsonl", "ray", address="127.0.0.1:9", progress=False)
+
+
+def test_mount_runs_are_one_batch_with_the_numbers_of_single_runs(tmp_path):
+    from adrc_mj.sweep import evaluate, grid, read_rows, sweep
+    runs = grid("mount", ["eso3", "am-reso"], [140.0, 200.0], [0], {"T": "5.5"})  # am-reso at 200: unstable
+    out = tmp_path / "mount.jsonl"
+    assert sweep(runs, out, progress=False)["done"] == 4
+    rows = {(r["observer"], r["omega_o"]): r for r in read_rows(out)}
+    for r in runs:
+        single = evaluate("mount", r.observer, r.omega_o, dict(r.overrides), seeds=(r.seed,))
+        row = rows[(r.observer, r.omega_o)]
+        assert row["status"] == single["status"] and row.get("J_e") == single.get("J_e")
+    assert rows[("am-reso", 200.0)]["status"] == "observer unstable"
