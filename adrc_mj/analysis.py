@@ -18,11 +18,29 @@ from .observers import make_observer
 from .scenarios import MountScenario, get_scenario
 
 
-def axis_model(mount: Mount, regime: str = "sliding", stiffness_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous ``x' = A x + B tau`` of the vertical axis, ``x = [q_motor, q_flex, q_motor', q_flex']``;
-    ``stiffness_scale`` multiplies the flexible joint's stiffness (large: a nearly rigid axis)."""
-    if regime not in ("sticking", "sliding"):
-        raise ValueError(f"regime={regime!r} is not allowed: 'sticking' or 'sliding'")
+def lugre_small_signal(fr, v0: float) -> tuple[float, float, float, float]:
+    """LuGre linearised about steady sliding at ``v0 > 0``: ``dz' = b0 dv - a0 dz``, ``dF = kz dz + cv dv``;
+    returns ``(a0, b0, kz, cv)``. At DC ``kz b0 / a0 + cv`` is the slope of the steady-state friction curve."""
+    g0 = fr.g(v0)
+    dg = -2.0 * (fr.Fs - fr.Fc) * v0 / fr.vs**2 * np.exp(-(v0 / fr.vs) ** 2)
+    a0, b0 = fr.s0 * v0 / g0, v0 * dg / g0
+    return a0, b0, fr.s0 - fr.s1 * a0, fr.s1 * b0 + fr.s2
+
+
+def axis_model(mount: Mount, regime: str = "sliding", stiffness_scale: float = 1.0,
+               v0: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous ``x' = A x + B tau`` of the vertical axis, ``x = [q_motor, q_flex, q_motor', q_flex']`` (and the
+    bristle deflection ``z`` in the ``tracking`` regime); ``stiffness_scale`` multiplies the flexible joint's
+    stiffness (large: a nearly rigid axis).
+
+    Friction, small-signal: ``sticking`` (pre-sliding: the bristles a spring ``s0`` and damper ``s1 + s2`` to
+    ground), ``sliding`` (viscous ``s2`` only), or ``tracking``: LuGre linearised about steady sliding at the speed
+    ``v0`` (default 3.63e-4 rad/s, the reference's peak), where the bristle state stays: ``dz' = b0 dv - a0 dz``
+    with ``a0 = s0 v0 / g(v0)`` and ``b0 = v0 g'(v0) / g(v0)``, and ``dF = (s0 - s1 a0) dz + (s1 b0 + s2) dv``. The
+    Stribeck slope ``g'(v0) < 0`` makes ``s1 b0`` a negative damping, about -117 N m s/rad against s2 = 5 at the
+    estimated parameters: the term the sliding regime leaves out."""
+    if regime not in ("sticking", "sliding", "tracking"):
+        raise ValueError(f"regime={regime!r} is not allowed: 'sticking', 'sliding' or 'tracking'")
     m, d = mount.model, mount.data
     mujoco.mj_forward(m, d)
     M_full = np.zeros((m.nv, m.nv))
@@ -31,13 +49,21 @@ def axis_model(mount: Mount, regime: str = "sliding", stiffness_scale: float = 1
     dofs = [int(m.jnt_dofadr[j]) for j in joints]
     M = M_full[np.ix_(dofs, dofs)]
     fr = mount.params.friction_az
-    k_b, c_b = (fr.s0, fr.s1 + fr.s2) if regime == "sticking" else (0.0, fr.s2)
+    k_b, c_b = {"sticking": (fr.s0, fr.s1 + fr.s2), "sliding": (0.0, fr.s2), "tracking": (0.0, 0.0)}[regime]
     K = np.diag([k_b, stiffness_scale * m.jnt_stiffness[joints[1]]])
     C = np.diag([c_b, m.dof_damping[dofs[1]]])
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Minv @ K, -Minv @ C]])
     B = np.r_[0.0, 0.0, Minv @ [1.0, 0.0]]
-    return A, B
+    if regime != "tracking":
+        return A, B
+    a0, b0, kz, cv = lugre_small_signal(fr, 2.89e-4 * 0.4 * np.pi if v0 is None else float(v0))
+    A5 = np.zeros((5, 5))
+    A5[:4, :4] = A
+    A5[2:4, 2] -= Minv[:, 0] * cv  # the friction torque acts on the motor
+    A5[2:4, 4] = -Minv[:, 0] * kz
+    A5[4, 2], A5[4, 4] = b0, -a0
+    return A5, np.r_[B, 0.0]
 
 
 def loop_eigenvalues(observer: str, omega_o: float, scenario="mount", regime: str = "sliding",
@@ -45,20 +71,22 @@ def loop_eigenvalues(observer: str, omega_o: float, scenario="mount", regime: st
     """Eigenvalues of the sampled closed loop (plant ZOH + predictive observer + eq. 3) for one observer."""
     scn: MountScenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
     mount = mount if mount is not None else Mount(scn.mount)
-    A, B = axis_model(mount, regime, stiffness_scale)
+    A, B = axis_model(mount, regime, stiffness_scale, v0=scn.reference.amplitude * scn.reference.omega)
+    n_p = A.shape[0]
     Ts, ctl = scn.mount.Ts, scn.controller
-    E = expm(np.block([[A, B[:, None]], [np.zeros((1, 5))]]) * Ts)
-    Ap, Bp = E[:4, :4], E[:4, 4]
+    E = expm(np.block([[A, B[:, None]], [np.zeros((1, n_p + 1))]]) * Ts)
+    Ap, Bp = E[:n_p, :n_p], E[:n_p, n_p]
     disc = make_observer(observer, omega_o, omega_r=scn.observer.omega_r).discretise(Ts)
     n = disc.Ad.shape[0]
+    zeros = np.zeros(n_p)
     # y = -q_motor (regulation about q_d = 0); tau = J_hat (f_hat + kp y + kd e_dot_hat), u = tau / J_hat
-    y = np.r_[-1.0, 0.0, 0.0, 0.0, np.zeros(n)]
-    tau = ctl.J_hat * (np.r_[np.zeros(4), disc.C[2]] + ctl.kp * y + ctl.kd * np.r_[np.zeros(4), disc.C[1]])
-    Phi = np.zeros((4 + n, 4 + n))
-    Phi[:4, :4] = Ap
-    Phi[:4] += np.outer(Bp, tau)
-    Phi[4:, 4:] = disc.Ad
-    Phi[4:] += np.outer(disc.Bd[:, 0], y) + np.outer(disc.Bd[:, 1], tau / ctl.J_hat)
+    y = np.r_[-1.0, zeros[1:], np.zeros(n)]
+    tau = ctl.J_hat * (np.r_[zeros, disc.C[2]] + ctl.kp * y + ctl.kd * np.r_[zeros, disc.C[1]])
+    Phi = np.zeros((n_p + n, n_p + n))
+    Phi[:n_p, :n_p] = Ap
+    Phi[:n_p] += np.outer(Bp, tau)
+    Phi[n_p:, n_p:] = disc.Ad
+    Phi[n_p:] += np.outer(disc.Bd[:, 0], y) + np.outer(disc.Bd[:, 1], tau / ctl.J_hat)
     return np.linalg.eigvals(Phi)
 
 

@@ -104,7 +104,7 @@ class Problem:
     def config(self) -> dict:
         return {"fit": self.fit, "free": self.free, "fixed": vars(self.fixed), "targets": self.targets,
                 "T": self.T, "qualitative": self.qualitative, "prior": self.use_prior, "sigma": SIGMA,
-                "probes": PROBES}
+                "probes": PROBES, "bounds": [self.lower.tolist(), self.upper.tolist()]}
 
     # ------------------------------------------------------------------ the log
     def _open_log(self) -> None:

@@ -178,10 +178,10 @@ UNKNOWNS = {
     "J": Unknown(30.0, 27.0, 33.0, 0.05, True,
                  "total vertical inertia (kg m^2): the authors identified J_hat = 30; an identification of a large "
                  "mount is good to about 10 %"),
-    "load_share": Unknown(0.2, 0.14, 0.6, 0.5, True,
+    "load_share": Unknown(0.2, 0.16, 0.6, 0.5, True,
                           "share of the inertia past the compliance (fork and tube): at least the fork's own parts "
-                          "(0.14 of 30); a direct-drive rotor and turntable usually carry most of a fork mount's "
-                          "azimuth inertia"),
+                          "(4.03 kg m^2, 0.15 of the least J); a direct-drive rotor and turntable usually carry "
+                          "most of a fork mount's azimuth inertia"),
     "mode": Unknown(75.0, 40.0, 150.0, 0.5, True,
                     "free (two-mass) mode of the vertical axis (rad/s): 6-24 Hz brackets 0.5 m class fork mounts; "
                     "the paper's 75 rad/s is a closed-loop error peak, not this mode"),
