@@ -400,22 +400,35 @@ def _is_mount(scenario) -> bool:
     return isinstance(get_scenario(scenario), MountScenario)
 
 
+def _replay_each(items: list[dict], scenario) -> list:
+    """``replay_many(items)``; if the batch raises, each run on its own, so that the one run that raises (an
+    observer that cannot be built, a run too long to allow) gives its error in its place and the others their
+    results, as :func:`run_one` does for a linear run."""
+    from .replay import replay_many
+    try:
+        return replay_many(items, scenario=scenario)
+    except (ValueError, ArithmeticError, RuntimeError) as err:  # as run_one: not MemoryError, OSError, Ctrl-C
+        if len(items) == 1:
+            return [err]
+    return [_replay_each([item], scenario)[0] for item in items]
+
+
 def mount_rows(runs: list[Run]) -> list[dict]:
     """Rows of mount runs (of one scenario or several), each scenario's runs replayed as one compiled batch."""
-    from .replay import replay_many
     rows = [None] * len(runs)
     by_scenario: dict = {}
     for k, r in enumerate(runs):
         by_scenario.setdefault(r.scenario, []).append(k)
     for scenario, ks in by_scenario.items():
         start = time.perf_counter()
-        results = replay_many([{"observer": runs[k].observer, "omega_o": runs[k].omega_o, "seed": runs[k].seed,
-                                "overrides": dict(runs[k].overrides)} for k in ks], scenario=scenario)
+        results = _replay_each([{"observer": runs[k].observer, "omega_o": runs[k].omega_o, "seed": runs[k].seed,
+                                 "overrides": dict(runs[k].overrides)} for k in ks], scenario)
         wall = (time.perf_counter() - start) / len(ks)
         for k, res in zip(ks, results):
             r = runs[k]
+            status = {"status": f"error: {res}"} if isinstance(res, Exception) else _replay_status(res)
             row = {"scenario": r.scenario, "observer": r.observer, "omega_o": float(r.omega_o), "seed": r.seed,
-                   "overrides": dict(r.overrides), **_replay_status(res), "wall_s": wall}
+                   "overrides": dict(r.overrides), **status, "wall_s": wall}
             rows[k] = {**{f: row.get(f) for f in FIELDS}, **row}
     return rows
 

@@ -62,6 +62,9 @@ EGL_PACKAGES = ("libegl1", "libopengl0", "libegl-mesa0", "libgl1-mesa-dri")
 
 AZIMUTH_JOINTS = ("az_motor", "az_flex")
 _SIZE_CHOICES = " or ".join(f"{w}x{h}" for w, h in SIZES)
+# Least time a frame takes (simulation and rendering; a GPU's EGL, where a 2-core CPU's Mesa takes 40-60 ms): a
+# video whose frames would take longer than ADRC_MJ_MAX_SECONDS even at this speed is refused before it starts.
+FRAME_SECONDS = 0.005
 
 
 # ---------------------------------------------------------------------------------------------- rendering
@@ -182,9 +185,10 @@ class _Overlay:
 # ---------------------------------------------------------------------------------------------- arguments
 
 
-def _check_args(observer, omega_o, seconds, fps, size, camera, exaggerate, quality):
+def _check_args(observer, omega_o, seconds, fps, size, camera, exaggerate, quality, seed):
     from .observers import parse_name
     from .paper import paper_omega
+    from .validation import check_seed, check_time
 
     parse_name(observer)  # unknown observer: ValueError naming the known ones
     if omega_o is None:
@@ -199,6 +203,9 @@ def _check_args(observer, omega_o, seconds, fps, size, camera, exaggerate, quali
         raise ValueError(f"seconds={seconds!r} is not allowed: a finite duration > 0 (s of simulated time)")
     if round(seconds * fps) < 1:
         raise ValueError(f"seconds={seconds!r} at fps={fps} gives no frame: at least 1 / fps s")
+    check_time(f"seconds={seconds:g} at fps={fps} ({round(seconds * fps):,} frames)", round(seconds * fps),
+               FRAME_SECONDS)
+    given = size
     if isinstance(size, str):
         try:
             size = tuple(int(v) for v in size.lower().split("x"))
@@ -209,7 +216,7 @@ def _check_args(observer, omega_o, seconds, fps, size, camera, exaggerate, quali
     except (TypeError, ValueError):
         size = None
     if size not in SIZES:
-        raise ValueError(f"size is not allowed: (width, height) {_SIZE_CHOICES}")
+        raise ValueError(f"size={given!r} is not allowed: (width, height) {_SIZE_CHOICES}")
     if camera not in CAMERAS:
         raise ValueError(f"camera={camera!r} is not allowed: one of {', '.join(CAMERAS)}")
     if isinstance(exaggerate, bool) or not isinstance(exaggerate, (int, float)) or not (
@@ -218,6 +225,7 @@ def _check_args(observer, omega_o, seconds, fps, size, camera, exaggerate, quali
                          "(1: true scale)")
     if quality not in QUALITIES:
         raise ValueError(f"quality={quality!r} is not allowed: one of {', '.join(QUALITIES)}")
+    check_seed(seed)
     return float(omega_o), float(seconds), int(fps), size, float(exaggerate)
 
 
@@ -234,7 +242,7 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
     from .replay import Diverged, make_policy, noise_seed, replay_scenario
 
     omega_o, seconds, fps, (width, height), exaggerate = _check_args(observer, omega_o, seconds, fps, size, camera,
-                                                                     exaggerate, quality)
+                                                                     exaggerate, quality, seed)
     n_frames = int(round(seconds * fps))
     scn = replay_scenario("mount", overrides)
     Ts = scn.mount.Ts
@@ -314,10 +322,12 @@ def render_video(out, observer: str = "reso", omega_o: float | None = None, seco
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"out={str(out)!r} is not allowed: an .mp4 path (H.264 MP4)")
     omega_o, seconds, fps, size, exaggerate = _check_args(observer, omega_o, seconds, fps, size, camera,
-                                                          exaggerate, quality)
+                                                          exaggerate, quality, seed)
     n_frames = int(round(seconds * fps))
     if path.parent and not path.parent.is_dir():
         raise ValueError(f"out={str(out)!r}: directory {str(path.parent)!r} does not exist")
+    if path.exists() and not path.is_file():  # a folder, or a device such as a link to /dev/full
+        raise ValueError(f"out={str(out)!r} is not allowed: it exists and is not a regular file")
     stats: dict = {}
     bar = None
     if progress:

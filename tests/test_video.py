@@ -81,6 +81,13 @@ def test_exaggeration_is_view_only(tmp_path):
     (dict(observer="pid"), "observer"),
     (dict(omega_o=-80.0), "omega_o"),
     (dict(quality="ultra"), "quality"),
+    (dict(size=(0, 480)), r"size=\(0, 480\) is not allowed: \(width, height\) 640x480 or 1280x720"),
+    (dict(size=(-5, 480)), r"size=\(-5, 480\)"),
+    (dict(size=(100000, 480)), r"size=\(100000, 480\)"),
+    (dict(size="100000x100000"), "size='100000x100000'"),
+    (dict(seconds=1e9), r"seconds=1e\+09 at fps=30 \(30,000,000,000 frames\) is not allowed: .*ADRC_MJ_MAX_SECONDS"),
+    (dict(seed=1.5), "seed=1.5 is not allowed: it must be an integer >= 0"),
+    (dict(seed=None), "seed=None"),
 ])
 def test_bad_arguments_give_clear_errors(tmp_path, kwargs, match):
     out = tmp_path / "x.mp4"
@@ -94,3 +101,6 @@ def test_bad_output_path(tmp_path):
         render_video(tmp_path / "x.avi", seconds=1, progress=False)
     with pytest.raises(ValueError, match="does not exist"):
         render_video(tmp_path / "nowhere" / "x.mp4", seconds=1, progress=False)
+    (tmp_path / "folder.mp4").mkdir()
+    with pytest.raises(ValueError, match="folder.mp4' is not allowed: it exists and is not a regular file"):
+        render_video(tmp_path / "folder.mp4", seconds=1, progress=False)
