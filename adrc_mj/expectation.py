@@ -54,7 +54,7 @@ def _noise_states(run: linear.Run) -> tuple[np.ndarray, int]:
     reference and disturbance states never depend on them, so the covariance lives on this block and the
     transitions restricted to it are exact."""
     ix = run.loop.index
-    return np.r_[ix["q"], ix["qd"], ix["w"], np.arange(run.X.shape[0])[ix["obs"]]], 2
+    return np.r_[ix["q"], ix["qd"], ix["w"], np.arange(run.X.shape[1])[ix["obs"]]], 2
 
 
 def _covariances(run: linear.Run, sigma2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -64,16 +64,16 @@ def _covariances(run: linear.Run, sigma2: float) -> tuple[np.ndarray, np.ndarray
     sub, iw = _noise_states(run)
     hold = np.isin(run.starts, run.sched.holds)
     C, k = len(run.starts), len(sub)
-    P, T = np.empty((C, k, k)), np.empty((C, k, k))
+    jumps = {key: J[np.ix_(sub, sub)] for key, J in run.jumps.items()}
+    T = np.array([jumps[key] for key in zip(run.modes.tolist(), run.lengths.tolist())])
+    T[np.flatnonzero(hold[1:]), iw] = 0.0
+    P = np.empty((C, k, k))
     Pk = np.zeros((k, k))
     for c in range(C):
         if hold[c]:
             Pk[iw, :] = Pk[:, iw] = 0.0
             Pk[iw, iw] = sigma2
         P[c] = Pk
-        T[c] = run.jumps[int(run.modes[c]), int(run.lengths[c])][np.ix_(sub, sub)]
-        if c + 1 < C and hold[c + 1]:
-            T[c, iw] = 0.0
         Pk = T[c] @ Pk @ T[c].T
     return P, T, Pk
 
@@ -98,8 +98,8 @@ def moments(scn: LinearScenario, obs) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def _expected(mu: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """E g(x), a = E g'(x) and b = E g''(x) / sqrt(2) per sample of x ~ N(mu, var), shape (samples, 4, ...):
-    g = x^2 for J_u, |x| for the others (see module doc)."""
+    """E g(x), a = E g'(x) and b = E g''(x) / sqrt(2) per sample of x ~ N(mu, var), shape (4, ...): g = x^2 for
+    J_u, |x| for the others (see module doc)."""
     s = np.sqrt(var)
     pos = s > 0
     z = np.divide(mu, s, out=np.zeros_like(mu), where=pos)
@@ -108,42 +108,42 @@ def _expected(mu: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     g_abs = (folded, np.where(pos, erf(z / math.sqrt(2)), np.sign(mu)),
              math.sqrt(2) * np.divide(pdf, s, out=np.zeros_like(mu), where=pos))
     g_sq = (mu**2 + var, 2 * mu, np.full_like(mu, math.sqrt(2)))
-    square = (np.arange(len(COSTS)) == _TAU).reshape((1, -1) + (1,) * (mu.ndim - 2))
+    square = (np.arange(len(COSTS)) == _TAU).reshape((-1,) + (1,) * (mu.ndim - 1))
     return tuple(np.where(square, gs, ga) for ga, gs in zip(g_abs, g_sq))
 
 
 def _chunk_terms(run: linear.Run, grid: linear.CostGrid, P: np.ndarray):
     """Each cost's expectation and, per chunk, its Mehler vector alpha_c and matrix beta_c (module doc)."""
     sub, _ = _noise_states(run)
-    n, C, k, p = run.X.shape[0], len(run.starts), len(sub), len(COSTS)
+    C, n, _ = run.X.shape
+    k, p = len(sub), len(COSTS)
     mean = np.zeros(p)
     alpha, beta = np.zeros((C, p, k)), np.zeros((C, p, k, k))
     for mode, L, sel in grid.batches(run, width=p * k):
-        rows = grid.rows(mode, L * grid.m)  # (K + 1, 4, n)
+        rows = grid.rows(mode, L * grid.m)  # (4, K + 1, n)
         w, r, G = grid.weights(L), rows[..., sub], len(sel)
-        mu = (rows.reshape(-1, n) @ run.X[:, sel, 0]).reshape(len(w), p, G)
-        rP = np.matmul(r.reshape(1, -1, k), P[sel])  # (G, (K + 1) 4, k)
-        var = np.einsum("gij,ij->gi", rP, r.reshape(-1, k)).reshape(G, len(w), p).transpose(1, 2, 0)
+        mu = (rows.reshape(-1, n) @ run.X[sel, :, 0].T).reshape(p, len(w), G)
+        rP = np.matmul(r.reshape(1, -1, k), P[sel])  # (G, 4 (K + 1), k)
+        var = np.einsum("gij,ij->gi", rP, r.reshape(-1, k)).T.reshape(p, len(w), G)
         g, a, b = _expected(mu, np.maximum(var, 0.0))
-        mean += np.tensordot(w, g, axes=1).sum(axis=1)
+        mean += (w @ g).sum(axis=1)
         for j in range(p):
-            alpha[sel, j] = (w[:, None] * a[:, j]).T @ r[:, j]
-            rr = (r[:, j, :, None] * r[:, j, None, :]).reshape(len(w), -1)
-            beta[sel, j] = ((w[:, None] * b[:, j]).T @ rr).reshape(G, k, k)
+            alpha[sel, j] = (w[:, None] * a[j]).T @ r[j]
+            rr = (r[j, :, :, None] * r[j, :, None, :]).reshape(len(w), -1)
+            beta[sel, j] = ((w[:, None] * b[j]).T @ rr).reshape(G, k, k)
     return mean, alpha, beta
 
 
 def _std(alpha: np.ndarray, beta: np.ndarray, P: np.ndarray, T: np.ndarray) -> np.ndarray:
     """``sqrt(Var J)`` by the backward recursion ``lam_c = sum_{c' > c} alpha_c' T(c', c)`` and
     ``Lam_c = sum_{c' > c} T(c', c)^T beta_c' T(c', c)`` (``S_c'c = T(c', c) P_c``)."""
-    lam, Lam = np.zeros(alpha.shape[1:]), np.zeros(beta.shape[1:])
-    var = np.zeros(alpha.shape[1])
-    for c in range(len(P) - 1, -1, -1):
-        var += np.einsum("oi,ij,oj->o", alpha[c] + 2 * lam, P[c], alpha[c])
-        var += np.einsum("oij,oji->o", (beta[c] + 2 * Lam) @ P[c], beta[c] @ P[c])
-        if c:
-            lam = (alpha[c] + lam) @ T[c - 1]
-            Lam = T[c - 1].T @ (beta[c] + Lam) @ T[c - 1]
+    lam, Lam = np.zeros_like(alpha), np.zeros_like(beta)
+    for c in range(len(P) - 1, 0, -1):  # only the recursion is sequential; the sums below are batched
+        lam[c - 1] = (alpha[c] + lam[c]) @ T[c - 1]
+        Lam[c - 1] = T[c - 1].T @ (beta[c] + Lam[c]) @ T[c - 1]
+    var = np.einsum("coi,cij,coj->o", alpha + 2 * lam, P, alpha)
+    P = P[:, None]  # one covariance per chunk, for every cost
+    var += np.sum(((beta + 2 * Lam) @ P) * (beta @ P).swapaxes(-1, -2), axis=(0, 2, 3))
     return np.sqrt(np.maximum(var, 0.0))
 
 

@@ -40,7 +40,7 @@ OUTPUTS = ("q", "q_d", "e", "y", "tau", "tau_star", "f", "f_ref", "f_hat", "e_ha
 # 1 ms output grid (|lambda| h = 0.67) the trapezoid was 4 % off.
 H_MAX = 0.1
 _TAU = metrics.COSTS.index("J_u")  # the one cost of a square; the others integrate |.|
-_BATCH = 1 << 21  # values per batched product on the cost grid: bounds the memory at fine grids and many seeds
+_BATCH = 1 << 16  # values per batched product on the cost grid: half a megabyte, which stays in the cache
 
 
 @dataclass(frozen=True)
@@ -171,7 +171,7 @@ def one_blas_thread():
 @dataclass(frozen=True)
 class Run:
     """A propagated run: its chunks (start on the output grid, length in output steps, mode) and the state at
-    each chunk start after its resets, ``X[:, c, s]`` for chunk c of run s; ``X_end`` is the state at ``T``.
+    each chunk start after its resets, ``X[c, :, s]`` for chunk c of run s; ``X_end`` is the state at ``T``.
     ``jumps[(mode, L)]`` is the transition over ``L`` output steps, ``step`` the one over one."""
 
     scn: LinearScenario
@@ -211,39 +211,44 @@ def propagate(scn: LinearScenario, obs: Observer, seeds=(0,), noise: np.ndarray 
 def propagate_loop(scn: LinearScenario, loop: ClosedLoop, sched: Schedule, noise: np.ndarray,
                    name: str = "the loop") -> Run:
     """The chunk-start states of ``loop`` under ``sched``, one run per column of ``noise``."""
-    dt, ix, N = scn.dt, loop.index, sched.N
-    resets = {k: list(v) for k, v in sched.resets.items()}
-    for k, wk in zip(sched.holds, noise):
-        resets.setdefault(int(k), []).append((ix["w"], wk))
-    starts = np.array(chunk_starts(N, resets, sched.k_on))
+    dt, N = scn.dt, sched.N
+    starts = np.array(chunk_starts(N, set(sched.resets) | set(sched.holds.tolist()), sched.k_on))
     lengths = np.diff(np.r_[starts, N])
     modes = (starts >= sched.k_on).astype(int)
+    drawn = np.searchsorted(sched.holds, starts)  # the noise sample a chunk starting at a hold instant draws
+    drawn = np.where(np.isin(starts, sched.holds), drawn, -1).tolist()
     step = (expm(loop.M[0] * dt), expm(loop.M[1] * dt))
-    jumps = {}
-    X = np.zeros((loop.M[0].shape[0], noise.shape[1]))
-    Xs = np.empty((X.shape[0], len(starts), X.shape[1]))
-    for c, (a, L, mode) in enumerate(zip(starts.tolist(), lengths.tolist(), modes.tolist())):
-        for idx, value in resets.get(a, ()):
+    keys = list(zip(modes.tolist(), lengths.tolist()))
+    jumps = {key: np.linalg.matrix_power(step[key[0]], key[1]) for key in set(keys)}
+    iw = loop.index.get("w")
+    Xs = np.zeros((len(starts), loop.M[0].shape[0], noise.shape[1]))
+    # the one sequential loop of a run: the chunk's resets in place, then one product into the next chunk
+    for c, (a, key, j) in enumerate(zip(starts.tolist(), keys, drawn)):
+        X = Xs[c]
+        for idx, value in sched.resets.get(a, ()):
             X[idx] = value
-        Xs[:, c] = X
-        if (mode, L) not in jumps:
-            jumps[mode, L] = np.linalg.matrix_power(step[mode], L)
-        X = jumps[mode, L] @ X
-    finite = np.isfinite(Xs).all(axis=(0, 2))
-    if not (finite.all() and np.isfinite(X).all()):
+        if j >= 0:
+            X[iw] = noise[j]
+        if c + 1 < len(starts):
+            np.matmul(jumps[key], X, out=Xs[c + 1])
+    X_end = jumps[keys[-1]] @ Xs[-1]
+    finite = np.isfinite(Xs).all(axis=(1, 2))
+    if not (finite.all() and np.isfinite(X_end).all()):
         t = starts[np.argmin(finite)] * dt if not finite.all() else scn.T
         raise FloatingPointError(f"simulation with {name} diverged: non-finite values from t={t:.4g} s")
-    return Run(scn, loop, sched, starts, lengths, modes, Xs, X, step, jumps)
+    return Run(scn, loop, sched, starts, lengths, modes, Xs, X_end, step, jumps)
 
 
 def row_powers(rows: np.ndarray, step: np.ndarray, K: int) -> np.ndarray:
-    """``rows @ step^i`` for i = 0..K, shape (K + 1,) + rows.shape, by doubling: log2(K) batched products."""
-    out = np.empty((K + 1,) + rows.shape)
+    """``rows @ step^i`` for i = 0..K, shape (K + 1, p, n) for rows (p, n), by doubling: log2(K) products."""
+    p, n = rows.shape
+    out = np.empty((K + 1, p, n))
     out[0] = rows
+    flat = out.reshape(-1, n)  # the stack as one matrix: each doubling is a single product
     done, power = 1, step
     while done <= K:
         take = min(done, K + 1 - done)
-        np.matmul(out[:take], power, out=out[done:done + take])
+        np.matmul(flat[:take * p], power, out=flat[done * p:(done + take) * p])
         done += take
         power = power @ power
     return out
@@ -254,9 +259,11 @@ def trace(run: Run) -> tuple[np.ndarray, dict]:
     loop, N, k_on = run.loop, run.sched.N, run.sched.k_on
     out = {mode: row_powers(loop.rows[mode], run.step[mode], int(run.lengths[run.modes == mode].max()))
            for mode in np.unique(run.modes).tolist()}
-    Y = np.empty((N + 1, len(OUTPUTS), run.X.shape[2]))
+    _, n, S = run.X.shape
+    Y = np.empty((N + 1, len(OUTPUTS), S))
     for c, (a, L, mode) in enumerate(zip(run.starts.tolist(), run.lengths.tolist(), run.modes.tolist())):
-        np.matmul(out[mode][:L], run.X[:, c], out=Y[a:a + L])
+        # one product per chunk, written in place: (L outputs x n) @ (n x runs) into Y's contiguous rows a..a+L
+        np.matmul(out[mode][:L].reshape(-1, n), run.X[c], out=Y[a:a + L].reshape(-1, S))
     Y[N] = loop.rows[int(N >= k_on)] @ run.X_end
     return np.arange(N + 1) * run.scn.dt, {name: Y[:, i] for i, name in enumerate(OUTPUTS)}
 
@@ -278,11 +285,14 @@ class CostGrid:
         self._rows: dict = {}
 
     def rows(self, mode: int, K: int) -> np.ndarray:
-        """The cost signals' rows (in the order of :data:`metrics.COSTS`) at sub-steps 0..K, shape (K + 1, 4, n)."""
-        have = self._rows.get(mode)
-        if have is None or len(have) <= K:
-            self._rows[mode] = have = row_powers(self.loop.cost_rows[mode], self._step[mode], K)
-        return have[:K + 1]
+        """The cost signals' rows (in the order of :data:`metrics.COSTS`) at sub-steps 0..K, shape (4, K + 1, n):
+        signal-major, so that each signal's samples are contiguous."""
+        if (mode, K) not in self._rows:
+            longest = self._rows.get(mode)
+            if longest is None or len(longest) <= K:
+                self._rows[mode] = longest = row_powers(self.loop.cost_rows[mode], self._step[mode], K)
+            self._rows[mode, K] = np.ascontiguousarray(longest[:K + 1].transpose(1, 0, 2))
+        return self._rows[mode, K]
 
     def weights(self, L: int) -> np.ndarray:
         """Quadrature weights of the ``L m + 1`` cost-grid samples of a chunk of ``L`` output steps."""
@@ -292,6 +302,8 @@ class CostGrid:
         """``(mode, L, chunks)`` for groups of chunks of one mode and length small enough for one batched
         product on the cost grid, of ``width`` values per sample and chunk (default: every cost of every run)."""
         width = width or len(metrics.COSTS) * run.X.shape[2]
+        for mode in np.unique(run.modes).tolist():  # rows for the longest chunk first: the others are its slices
+            self.rows(mode, int(run.lengths[run.modes == mode].max()) * self.m)
         for mode, L, sel in run.groups():
             size = max(1, _BATCH // ((L * self.m + 1) * width))
             for i in range(0, len(sel), size):
@@ -301,21 +313,21 @@ class CostGrid:
 def costs(run: Run, grid: CostGrid) -> dict:
     """``J_e, J_u, J_f, J_f_true`` of each run, arrays of shape (runs,); see the module doc for the quadrature.
     ValueError where |tau| reaches ``controller.tau_max``: the exact propagation does not model saturation."""
-    n, _, S = run.X.shape
+    _, n, S = run.X.shape
     J = np.zeros((len(metrics.COSTS), S))
     tau_max, first, peak = run.scn.controller.tau_max, math.inf, 0.0
     for mode, L, sel in grid.batches(run):
         rows = grid.rows(mode, L * grid.m)
-        V = np.abs(rows.reshape(-1, n) @ run.X[:, sel].reshape(n, -1)).reshape(len(rows), len(metrics.COSTS),
-                                                                              len(sel), S)
+        X = run.X[sel].transpose(1, 0, 2).reshape(n, -1)  # (n, chunks x runs): one product for the batch
+        V = np.abs(rows.reshape(-1, n) @ X).reshape(len(rows), -1, X.shape[1])  # (signals, samples, chunks x runs)
         if math.isfinite(tau_max):  # checked on the cost grid, which sees the peaks between output samples
-            tau = V[:, _TAU].max(axis=2)
+            tau = V[_TAU].reshape(-1, len(sel), S).max(axis=2)
             i, c = np.nonzero(tau > tau_max)
             if i.size:
                 first = min(first, float(((run.starts[sel[c]] + i / grid.m) * run.scn.dt).min()))
                 peak = max(peak, float(tau.max()))
-        V[:, _TAU] **= 2
-        J += np.tensordot(grid.weights(L), V, axes=1).sum(axis=1)
+        V[_TAU] *= V[_TAU]
+        J += (grid.weights(L) @ V).reshape(len(metrics.COSTS), len(sel), S).sum(axis=1)
     if first < math.inf:
         raise ValueError(f"|tau| reaches controller.tau_max={tau_max} at t={first:.4g} s (and up to {peak:.4g}): "
                          f"the linear scenario's exact propagation does not model saturation")

@@ -99,7 +99,9 @@ def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: 
 
     def objective(g):
         c = costs(float(np.exp(g)))
-        return np.inf if max_J_u and not c["J_u"] <= max_J_u else c[cost]
+        # the bound holds to 1e-8: the root of J_u = max_J_u found below (xtol 1e-9 on log omega_o) lands on
+        # either side of it
+        return np.inf if max_J_u and not c["J_u"] <= max_J_u * (1 + 1e-8) else c[cost]
 
     grid = np.linspace(np.log(lo), np.log(hi), points)
     values = np.array([objective(g) for g in grid])

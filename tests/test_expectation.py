@@ -50,9 +50,9 @@ def test_J_u_standard_deviation_is_exact():
     assert grid.m == 2  # eso5's fastest pole (140 rad/s) splits the 1 ms output step
     mu, G, c = [], [], []
     for k, (L, mode) in enumerate(zip(mean.lengths.tolist(), mean.modes.tolist())):
-        tau = grid.rows(mode, L * grid.m)[:, 1]  # the torque's row at each cost-grid sample of chunk k
-        mu.append(tau @ mean.X[:, k, 0])
-        G.append(tau @ (unit.X[:, k] - mean.X[:, k]))
+        tau = grid.rows(mode, L * grid.m)[1]  # the torque's row at each cost-grid sample of chunk k
+        mu.append(tau @ mean.X[k, :, 0])
+        G.append(tau @ (unit.X[k] - mean.X[k]))
         c.append(grid.weights(L))
     mu, G, c, s2 = np.concatenate(mu), np.concatenate(G), np.concatenate(c), scn.noise.variance
     lin = G.T @ (c * mu)
