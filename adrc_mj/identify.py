@@ -87,6 +87,7 @@ class Problem:
         self.x0 = np.array([math.log(v.nominal) if v.log else v.nominal for v in u])
         self.prior = np.array([v.prior for v in u])
         self.cache: dict = {}
+        self.visited: dict = {}  # the evaluations this identification asked for, from the log or new, in order
         self.evaluations = 0
         self.log_path = Path(log) if log is not None else None
         if self.log_path is not None:
@@ -159,16 +160,25 @@ class Problem:
         keys = [tuple(float(v) for v in x) for x in X]
         todo = [k for k in dict.fromkeys(keys) if k not in self.cache]
         if todo:
-            runs = [self.runs(self.unknowns(k)) for k in todo]
-            flat = replay_many([r for rs in runs for r in rs], nthread=self.nthread)
-            rows, j = [], 0
-            for k, rs in zip(todo, runs):
+            runs, rows = {}, []
+            for k in todo:
+                try:
+                    runs[k] = self.runs(self.unknowns(k))
+                except ValueError as err:  # a model the bounds allow but MuJoCo's physics does not: recorded
+                    n = len(_residual_names(self))
+                    rows.append({"x": list(k), "costs": {}, "error": str(err), "loss": 0.5 * FAIL**2 * n,
+                                 "residuals": [FAIL] * n})
+            flat = replay_many([r for rs in runs.values() for r in rs], nthread=self.nthread) if runs else []
+            j = 0
+            for k, rs in runs.items():
                 rows.append(self._row(k, flat[j:j + len(rs)]))
                 j += len(rs)
             self.evaluations += len(todo)
             for row in rows:
                 self.cache[tuple(row["x"])] = row
             self._append(rows)
+        for k in keys:
+            self.visited.setdefault(k, self.cache[k])
         return [self.cache[k] for k in keys]
 
     def _row(self, x, results) -> dict:
@@ -243,14 +253,14 @@ def identify(problem: Problem, maxiter: int = 30, popsize: int = 3, seed: int = 
     def step(*_):
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(best=f"{min(r['loss'] for r in problem.cache.values()):.3g}",
-                            evals=len(problem.cache))
+            bar.set_postfix(best=f"{min(r['loss'] for r in problem.visited.values()):.3g}",
+                            evals=len(problem.visited))
 
     de = differential_evolution(loss, list(zip(problem.lower, problem.upper)), x0=problem.x0, maxiter=maxiter,
                                 popsize=popsize, seed=seed, polish=False, vectorized=True, updating="deferred",
                                 tol=1e-3, callback=step)
     step()
-    ranked = sorted(problem.cache.values(), key=lambda r: r["loss"])
+    ranked = sorted(problem.visited.values(), key=lambda r: r["loss"])  # not the log's: a resume takes this path
     seeds = []
     for row in ranked:  # the best distinct members: at least 5 % of the range apart
         x = np.array(row["x"])
@@ -267,10 +277,10 @@ def identify(problem: Problem, maxiter: int = 30, popsize: int = 3, seed: int = 
         step()
     if bar is not None:
         bar.close()
-    best = min(problem.cache.values(), key=lambda r: r["loss"])
+    best = min(problem.visited.values(), key=lambda r: r["loss"])
     return {"best": best, "de": {"nit": int(de.nit), "nfev": int(de.nfev), "message": str(de.message),
                                  "fun": float(de.fun)}, "polish": polished,
-            "evaluations": len(problem.cache), "simulated": problem.evaluations,
+            "evaluations": len(problem.visited), "simulated": problem.evaluations,
             "wall_s": time.perf_counter() - t0}
 
 
@@ -278,8 +288,8 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
     """The identification file: the best unknowns, their residuals, Table 3 at the scenario's own T for all six
     observers (fitted or predicted), the optimiser's report, and the uncertainty: every evaluated vector whose
     loss is within ``margin`` of the best (default: half the 68 % quantile of chi-square with as many degrees of
-    freedom as free parameters), with Table 3's ranges over that set and the share in which AM RESO at 450 runs
-    without saturating."""
+    freedom as free parameters), with the parameters' and Table 3's ranges over that set (at the fit's T; the
+    held-out rows replayed for every member) and the share in which AM RESO at 450 runs without saturating."""
     from scipy.stats import chi2
 
     from .replay import replay_many
@@ -302,16 +312,26 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
             if o == "am-reso" and res.status == "ok":
                 row["spectrum_peak"] = _peak(res.t, res.signals["e"], SCENARIOS["mount-estimated"].t_from)
         table[o] = row
-    near = [r for r in problem.cache.values() if r["loss"] <= best["loss"] + margin]
+    near = [r for r in problem.visited.values() if r["loss"] <= best["loss"] + margin]
+    costs = [dict(r["costs"]) for r in near]
+    held_out = [o for o in OBSERVERS if o not in problem.fit]
+    if held_out:  # the plausible models' predictions of the rows they were not fitted to
+        runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": problem.unknowns(r["x"]).scenario(),
+                 "overrides": {"T": problem.T}} for r in near for o in held_out]
+        results = iter(replay_many(runs, nthread=problem.nthread))
+        for c in costs:
+            for o in held_out:
+                res = next(results)
+                c[o] = {"status": res.status, **({k: res.costs[k] for k in ("J_e", "J_u")} if res.costs else {})}
     ranges = {}
-    for o in problem.fit:
+    for o in OBSERVERS:
         for key in ("J_e", "J_u"):
-            vals = [r["costs"][o][key] for r in near if key in r["costs"].get(o, {})]
+            vals = [c[o][key] for c in costs if key in c.get(o, {})]
             if vals:
                 ranges[f"{o} {key}"] = [min(vals), max(vals)]
     params = {n: [min(getattr(problem.unknowns(r["x"]), n) for r in near),
                   max(getattr(problem.unknowns(r["x"]), n) for r in near)] for n in problem.free}
-    stable = [r["costs"].get("am-reso", {}).get("status") == "ok" for r in near] if "am-reso" in problem.fit else []
+    stable = [c.get("am-reso", {}).get("status") == "ok" for c in costs]
     return {"unknowns": {n: getattr(u, n) for n in UNKNOWNS}, "free": problem.free, "fit": problem.fit,
             "loss": best["loss"], "residuals": dict(zip(_residual_names(problem), best["residuals"])),
             "table3": table, "optimiser": {k: v for k, v in result.items() if k != "best"},

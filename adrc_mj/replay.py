@@ -20,11 +20,9 @@ from .scenarios import MountScenario, get_scenario, with_overrides
 
 COSTS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
 STATUSES = ("ok", "saturated", "diverged", "unstable", "failed")
-#: the largest replay request (simulation-periods, 1 ms each by default) run without ``allow_large=True``:
-#: about an hour on two cores here
-MAX_PERIODS = 1e9
-#: the largest trace memory (bytes) kept without ``allow_large=True``
-MAX_TRACE_BYTES = 4 * 2**30
+#: least wall time of one simulation-period on the engine (two substeps, all cores of a fast machine): a request
+#: refused at this speed would surely run past the time limit
+SECONDS_PER_PERIOD = 1e-6
 
 
 class Diverged(FloatingPointError):
@@ -108,7 +106,8 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
 
     A run whose observer is unstable has status ``unstable``; one that loses the reference, ``diverged``; one that
     MuJoCo reset, ``failed``: their ``costs`` are None. ``progress(n)`` is called with the control periods done.
-    Requests beyond :data:`MAX_PERIODS` or :data:`MAX_TRACE_BYTES` are refused unless ``allow_large``.
+    A request beyond the time or memory limits (:mod:`adrc_mj.validation`) is refused before it starts unless
+    ``allow_large``.
     """
     from . import engine
 
@@ -140,19 +139,17 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
 
 
 def _check_size(groups: dict, allow_large: bool) -> None:
+    """Refuse, before anything runs, a request beyond the time or memory limits of :mod:`adrc_mj.validation`
+    (``ADRC_MJ_MAX_SECONDS``, ``ADRC_MJ_MAX_MEMORY``), unless ``allow_large``."""
     from .engine import SIGNALS
+    from .validation import check_budget, check_time
 
-    total = sum(len(m) * periods for (_, periods, _), m in groups.items())
-    trace = sum(len(m) * periods * len(SIGNALS) * 8 for (_, periods, tr), m in groups.items() if tr)
     if allow_large:
         return
-    if total > MAX_PERIODS:
-        raise ValueError(f"the replay request needs {total:.3g} simulation-periods (T / Ts summed over the runs); "
-                         f"the limit is {MAX_PERIODS:.3g}, about an hour here: shorten T, fewer runs, or "
-                         f"allow_large=True")
-    if trace > MAX_TRACE_BYTES:
-        raise ValueError(f"the recorded traces would take {trace / 2**30:.1f} GiB; the limit is "
-                         f"{MAX_TRACE_BYTES / 2**30:.0f} GiB: record=False, shorten T, or allow_large=True")
+    periods = sum(len(m) * n for (_, n, _), m in groups.items())
+    check_time("the replay request (T / Ts summed over the runs)", periods, SECONDS_PER_PERIOD)
+    check_budget("the replays' traces", sum(len(m) * n for (_, n, tr), m in groups.items() if tr),
+                 len(SIGNALS) * 8)
 
 
 def _result(eng, i: int, run: dict, t) -> ReplayResult:

@@ -70,13 +70,14 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
     ``seeds`` (a sequence) runs a Monte Carlo batch: signals then have one column per seed, costs are arrays.
     ``trace=False`` skips a linear scenario's time histories, for callers that need only the costs.
     """
+    from .validation import check_number, check_seed, check_seeds
+
     scn = get_scenario(scenario, overrides)
     parse_name(observer)
     if omega_o is None:
         omega_o = paper_omega(observer, scn.name)
-    seeds = (seed,) if seeds is None else tuple(int(s) for s in seeds)
-    if not seeds:
-        raise ValueError("seeds is empty: give at least one seed")
+    omega_o = check_number("omega_o", omega_o, 0, strict=True)
+    seeds = (check_seed(seed),) if seeds is None else check_seeds(seeds)
     cost_dt = None  # the mount's costs are sums over its control period
     if isinstance(scn, MountScenario):
         from . import replay

@@ -10,6 +10,7 @@ from gymnasium.envs.mujoco import MujocoEnv
 from adrc_mj.metrics import ARCSEC
 from adrc_mj.mount import TORQUE_LIMIT, model_path
 from adrc_mj.scenarios import MountScenario, get_scenario, with_overrides
+from adrc_mj.validation import check_number
 from adrc_mj.video import QUALITIES
 
 
@@ -66,8 +67,7 @@ class TelescopeMountEnv(MujocoEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not allowed: one of "
                              f"{self.metadata['render_modes']} or None (headless: no 'human' mode)")
-        if not (math.isfinite(torque_limit) and torque_limit > 0):
-            raise ValueError(f"torque_limit={torque_limit!r} is not allowed: a finite number > 0 (N m)")
+        check_number("torque_limit", torque_limit, 0, strict=True)
         scn = get_scenario(scenario, {**(overrides or {}), **_overrides(kwargs)})
         if not isinstance(scn, MountScenario):
             raise ValueError(f"scenario {scn.name!r} is not a mount scenario")

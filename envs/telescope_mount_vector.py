@@ -11,6 +11,7 @@ from gymnasium.vector.utils import batch_space
 from adrc_mj.metrics import ARCSEC
 from adrc_mj.mount import TORQUE_LIMIT
 from adrc_mj.scenarios import MountScenario, get_scenario, with_overrides
+from adrc_mj.validation import check_number
 
 from .telescope_mount import _overrides
 
@@ -40,14 +41,11 @@ class TelescopeMountVectorEnv(VectorEnv):
                  max_episode_steps: int | None = None, **kwargs):
         from adrc_mj import engine
 
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs={num_envs!r} is not allowed: an integer >= 1")
+        check_number("num_envs", num_envs, 1, integer=True)
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not allowed in the vector env: None (render a single "
                              f"TelescopeMountEnv)")
-        if isinstance(torque_limit, bool) or not isinstance(torque_limit, (int, float)) or not (
-                math.isfinite(torque_limit) and torque_limit > 0):
-            raise ValueError(f"torque_limit={torque_limit!r} is not allowed: a finite number > 0 (N m)")
+        check_number("torque_limit", torque_limit, 0, strict=True)
         scn = get_scenario(scenario, {**(overrides or {}), **_overrides(kwargs)})
         if not isinstance(scn, MountScenario):
             raise ValueError(f"scenario {scn.name!r} is not a mount scenario")

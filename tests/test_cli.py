@@ -115,3 +115,20 @@ def test_table2_expected_json_and_its_refusals(capsys):
     assert "--expected is for Tables 1-2" in capsys.readouterr().err
     assert main(["table", "2", "--expected", "--seeds", "4"]) == 2
     assert "no --seeds" in capsys.readouterr().err
+
+
+def test_table3_replays_the_model_it_is_given(capsys, tmp_path):
+    from adrc_mj.scenarios import MountUnknowns
+    fit = tmp_path / "fit.json"
+    fit.write_text(json.dumps({"unknowns": vars(MountUnknowns(friction_level=1.1))}))
+    est = {r["observer"]: r for r in run_json(capsys, "table", "3", "--model", "estimated", "--set", "T=5.5")}
+    mine = {r["observer"]: r for r in run_json(capsys, "table", "3", "--model", str(fit), "--set", "T=5.5")}
+    assert mine["eso3"]["J_e"] > 3 * est["eso3"]["J_e"]  # the file's 10 % more friction than the model knows
+    nominal = tmp_path / "nominal.json"
+    nominal.write_text(json.dumps({"unknowns": vars(MountUnknowns())}))
+    same = {r["observer"]: r for r in run_json(capsys, "table", "3", "--model", str(nominal), "--set", "T=5.5")}
+    assert same["eso3"]["J_e"] == pytest.approx(est["eso3"]["J_e"], rel=0.02)  # the nominal unknowns: the estimate
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"unknowns": {"stiffness": 1.0}}))
+    assert main(["table", "3", "--model", str(bad)]) == 2
+    assert "stiffness" not in capsys.readouterr().out and main(["table", "1", "--model", "estimated"]) == 2

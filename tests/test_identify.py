@@ -42,7 +42,8 @@ def test_identification_recovers_known_parameters_from_their_costs():
     assert out["best"]["loss"] < 0.05  # the costs are reproduced to well under a percent
 
 
-def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path):
+@pytest.mark.parametrize("kill_at", [3, 7])  # during the evolution, during the least-squares polish
+def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path, kill_at):
     targets = _synthetic_targets()
     kw = dict(fit=FIT, free=FREE, T=6.0, targets=targets)
     whole = identify(Problem(**kw, log=tmp_path / "a.jsonl"), maxiter=3, popsize=3, starts=1, polish_nfev=2,
@@ -53,7 +54,7 @@ def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path):
 
     def interrupted(X, real=first.evaluate):
         calls.append(1)
-        if len(calls) == 3:
+        if len(calls) == kill_at:
             raise KeyboardInterrupt
         return real(X)
 
