@@ -22,7 +22,7 @@ from .friction import LuGreParams
 from .mount import TORQUE_LIMIT
 from .observers import make_observer
 
-VERTICAL_AXIS_FRICTION = LuGreParams()  # the estimated vertical-axis LuGre model (the mount's default)
+_SCENARIO = object()  # default: the default mount scenario's (what the env runs)
 
 
 class ADRCPolicy:
@@ -30,8 +30,8 @@ class ADRCPolicy:
 
     ``friction`` is the controller's LuGre model for ``h_m_hat`` (None: ``h_m_hat = 0``), scaled by
     ``friction_scale`` to model an identification mismatch (e.g. 0.8 or 1.2). Defaults match the
-    ``adrc_mj/TelescopeMount-v0`` env: J_hat = 30, omega_r = 46.9, Ts = 1 ms, the estimated vertical-axis LuGre
-    model, actions normalised by ``torque_limit`` = 50 N m. ``n`` controllers of the same kind act on a batch of
+    ``adrc_mj/TelescopeMount-v0`` env's default scenario (the identified mount): its controller (J_hat = 30 and the
+    identified kp, kd), its LuGre model, omega_r = 46.9, Ts = 1 ms, actions normalised by ``torque_limit`` = 50 N m. ``n`` controllers of the same kind act on a batch of
     observations (the native vector env); :meth:`stack` joins different ones.
 
     As a gymnasium policy, ``action = policy(observation)`` reads the env's observation ``[encoder reading,
@@ -43,9 +43,14 @@ class ADRCPolicy:
     """
 
     def __init__(self, observer: str = "reso", omega_o: float = 80.0, *, omega_r: float = 46.9, Ts: float = 1e-3,
-                 controller: Controller | None = None, friction: LuGreParams | None = VERTICAL_AXIS_FRICTION,
+                 controller: Controller | None = None, friction: LuGreParams | None = _SCENARIO,
                  friction_scale: float = 1.0, kappa=None, torque_limit: float = TORQUE_LIMIT, n: int = 1):
-        self.controller = controller if controller is not None else Controller(J_hat=30.0, t_on=0.0)
+        if controller is None or friction is _SCENARIO:
+            from .scenarios import SCENARIOS
+            default = SCENARIOS["mount"]
+            controller = default.controller if controller is None else controller
+            friction = (default.friction_model or default.mount.friction_az) if friction is _SCENARIO else friction
+        self.controller = controller
         if not (math.isfinite(torque_limit) and torque_limit > 0):
             raise ValueError(f"torque_limit={torque_limit!r} is not allowed: a finite number > 0 (N m)")
         if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):

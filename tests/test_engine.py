@@ -76,7 +76,7 @@ def test_mujoco_reset_is_a_failure_never_a_finite_result(tmp_path, monkeypatch):
 
 
 def test_diverged_runs_have_a_status_and_no_costs():
-    (res,) = replay_many([{"observer": "am-reso", "omega_o": 450.0,
+    (res,) = replay_many([{"observer": "am-reso", "omega_o": 450.0, "scenario": "mount-estimated",
                            "overrides": {"mount.torque_limit": 1e9, "T": 10.0}}])
     assert res.status == "diverged" and res.costs is None and "diverged at t=" in res.error
 
@@ -155,7 +155,8 @@ def test_bad_thread_counts_and_vector_arguments():
 
 def test_a_run_that_stops_early_does_not_hold_up_the_others():
     # the diverging run stops after about 1 s; the others must still run to their end, and in finite time
-    runs = [{"observer": "am-reso", "omega_o": 450.0, "overrides": {"mount.torque_limit": 1e9, "T": 8.0}},
+    runs = [{"observer": "am-reso", "omega_o": 450.0, "scenario": "mount-estimated",
+             "overrides": {"mount.torque_limit": 1e9, "T": 8.0}},
             {"observer": "eso3", "omega_o": 140.0, "overrides": {"T": 8.0}}]
     bad, good = replay_many(runs, record=True)
     assert bad.status == "diverged" and good.status == "ok"

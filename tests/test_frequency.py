@@ -12,6 +12,7 @@ from scipy.linalg import expm
 from adrc_mj import OBSERVERS, simulate
 from adrc_mj.expectation import expected_costs
 from adrc_mj.frequency import freqresp, h2_held, h2_table, loop_lti
+from adrc_mj.scenarios import get_scenario
 from adrc_mj.plots import bode_figure
 from adrc_mj.observers import Unstable, luenberger_gains
 from adrc_mj.paper import paper_omega
@@ -107,7 +108,8 @@ def test_mount_rigid_model_for_all_observers():
         assert np.all(np.linalg.eigvals(lti.A).real < 0)
         G = freqresp(lti, [1.0, 46.9, 75.0])
         assert np.all(np.isfinite(G)) and np.all(np.abs(G[:, lti.outputs.index("tau"), 0]) > 0)
-        assert lti.D[lti.outputs.index("tau"), 0] == pytest.approx(-4.0 * 30.0)  # kp J_hat
+        kp = get_scenario("mount").controller.kp
+        assert lti.D[lti.outputs.index("tau"), 0] == pytest.approx(-kp * 30.0)  # kp J_hat
     # the rigid axis has no stiffness: tau* -> e rises like 1/(J s^2) above the loop's bandwidth
     lti = loop_lti("mount", "am-reso")
     hi = abs(freqresp(lti, 1e5)[0, lti.outputs.index("e"), 1])

@@ -1,35 +1,48 @@
-"""The experiment replayed on the MuJoCo mount: tracking, Table 3's ordering, divergence, costs, errors."""
+"""The experiment replayed on the MuJoCo mount: the identified default reproduces Table 3 and the paper's findings;
+the hand-estimated variant keeps its own (AM RESO at 450 unstable); divergence, costs, errors."""
 import numpy as np
 import pytest
 
-from adrc_mj import OBSERVERS, simulate
+from adrc_mj import OBSERVERS, replay_many, simulate
+from adrc_mj.metrics import ARCSEC, amplitude_spectrum
 from adrc_mj.paper import paper_row
-from adrc_mj.metrics import ARCSEC
 from adrc_mj.replay import Diverged
-
-STABLE = {obs: paper_row(3, obs)["omega_o"] for obs in OBSERVERS}
-STABLE["am-reso"] = 600.0  # Table 3's 450 diverges in the model (see test below)
 
 
 @pytest.fixture(scope="module")
 def table3():
-    return {obs: simulate("mount", obs, STABLE[obs]) for obs in OBSERVERS}
+    return {obs: simulate("mount", obs, paper_row(3, obs)["omega_o"]) for obs in OBSERVERS}
 
 
 @pytest.mark.parametrize("obs", OBSERVERS)
-def test_closed_loop_tracks_the_reference(table3, obs):
+def test_identified_mount_tracks_and_meets_table3_j_e(table3, obs):
     r = table3[obs]
     k = r.t >= 5.0
-    amplitude = np.abs(r.q_d).max()
-    assert amplitude == pytest.approx(2.89e-4, rel=1e-3)
-    assert np.abs(r.e[k]).max() < 0.03 * amplitude  # below 2 arcsec on a 60 arcsec motion
-    assert 4.0 < r.costs["J_u"] < 9.0  # friction-dominated torque, as the experiment's 4.8-7.3
+    assert np.abs(r.q_d - 2.89e-4 * np.sin(0.4 * np.pi * r.t)).max() < 1e-15  # the experiment's reference
+    assert np.abs(r.e[k]).max() < 0.05 * 2.89e-4  # below 3 arcsec on a 60 arcsec motion
+    assert r.costs["saturated"] == 0.0
+    assert r.costs["J_e"] == pytest.approx(paper_row(3, obs)["J_e_1e-6"] * 1e-6, rel=0.15)
 
 
-def test_resonant_observers_beat_the_plain_esos_as_in_the_experiment(table3):
-    plain = min(table3[o].costs["J_e"] for o in ("eso3", "eso5", "am-eso3", "am-eso5"))
-    assert table3["reso"].costs["J_e"] < 0.5 * plain
-    assert table3["am-reso"].costs["J_e"] < 0.5 * plain
+def test_identified_mount_has_the_papers_pattern(table3):
+    ratio = table3["reso"].costs["J_e"] / table3["eso3"].costs["J_e"]
+    assert 0.41 <= ratio <= 0.51  # the paper's 1.20 / 2.60 = 0.46
+    am = table3["am-reso"]  # AM RESO at 450 works, with its closed-loop error peak near the 75 rad/s of Fig. 4
+    k = am.t >= 5.0
+    w, amp = amplitude_spectrum(am.t[k], am.e[k])
+    band = (w > 50) & (w < 110)
+    assert 70.0 <= w[band][np.argmax(amp[band])] <= 80.0
+    bad = replay_many([{"observer": "am-reso", "omega_o": w, "overrides": {"T": 10.0}} for w in (380.0, 600.0)])
+    assert any(b.status != "ok" or b.costs["J_e"] > 3 * am.costs["J_e"] for b in bad)  # "for some gains"
+
+
+def test_j_u_is_the_friction_the_motor_overcomes(table3):
+    # why no observer reaches the paper's 4.77 for AM RESO: J_u is the mean square of the friction torque along
+    # the common reference, within a percent, whatever the observer
+    for r in table3.values():
+        k = r.t > 5.0
+        assert r.costs["J_u"] == pytest.approx(np.mean(r.tau_friction[k] ** 2), rel=0.01)
+        assert r.costs["J_u"] > 5.5
 
 
 def test_means_and_integrals_are_both_reported(table3):
@@ -39,12 +52,12 @@ def test_means_and_integrals_are_both_reported(table3):
     assert c["J_e_arcsec"] == pytest.approx(c["J_e"] * ARCSEC)
 
 
-def test_am_reso_at_table3_omega_goes_unstable_into_a_saturated_limit_cycle(table3):
-    r = simulate("mount", "am-reso", 450.0)  # the continuous observer alone is stable there (ratio 9.6 > 8.05)
+def test_estimated_mount_am_reso_at_450_goes_unstable_into_a_saturated_limit_cycle():
+    r = simulate("mount-estimated", "am-reso", 450.0)  # the observer alone is stable there (ratio 9.6 > 8.05)
     assert r.costs["saturated"] > 0.2 and np.abs(r.tau).max() == pytest.approx(50.0)
-    assert r.costs["J_e"] > 20 * table3["eso3"].costs["J_e"]
+    assert r.costs["J_e"] > 20 * simulate("mount-estimated", "eso3", 140.0).costs["J_e"]
     with pytest.raises(Diverged, match="am-reso at omega_o=450 diverged"):  # without the limit it runs away
-        simulate("mount", "am-reso", 450.0, {"mount.torque_limit": 1e9})
+        simulate("mount-estimated", "am-reso", 450.0, {"mount.torque_limit": 1e9})
 
 
 def test_replay_is_repeatable_with_encoder_noise():
@@ -58,7 +71,7 @@ def test_replay_is_repeatable_with_encoder_noise():
 def test_soft_pd_leans_on_the_friction_model_a_stiffer_one_does_not():
     def J_e(scale, kp, kd):
         ov = {"friction_scale": scale, "controller.kp": kp, "controller.kd": kd}
-        return simulate("mount", "eso3", 140.0, ov).costs["J_e"]
+        return simulate("mount-estimated", "eso3", 140.0, ov).costs["J_e"]
     assert J_e(1.1, 4, 4) > 5 * J_e(1.0, 4, 4)  # kp = kd = 4: a 10 % friction-model error costs >5x in J_e
     assert J_e(1.1, 100, 20) < 2 * J_e(1.0, 100, 20)
 

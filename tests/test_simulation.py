@@ -125,7 +125,7 @@ def test_a_switched_on_signal_integrates_to_its_closed_form():
     scn = get_scenario("sim-clean", {"T": T})
     M = np.array([[0.0, w, 0.0], [-w, 0.0, 0.0], [0.0, 0.0, 0.0]])  # s' = w c, c' = -w s, held k
     x = np.array([A, 0.0, 1.0])
-    loop = linear.ClosedLoop((M, M), (np.zeros((len(linear.OUTPUTS), 3)),) * 2, {}, (np.tile(x, (4, 1)),) * 2)
+    loop = linear.ClosedLoop((M, M), (np.zeros((len(linear.OUTPUTS), 3)),) * 2, {"w": 2}, (np.tile(x, (4, 1)),) * 2)
     k_s = round(t_s / scn.dt)
     sched = linear.Schedule(round(T / scn.dt), 0, {k_s: [(0, math.sin(w * t_s)), (1, math.cos(w * t_s)), (2, B)]},
                             np.zeros(0, dtype=int))
