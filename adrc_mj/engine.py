@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import warnings
 from pathlib import Path
 
@@ -44,6 +45,10 @@ __all__ = ["OK", "DIVERGED", "FAILED", "MountEngine", "ControllerRows", "Simulat
 
 class SimulationFailed(RuntimeError):
     """MuJoCo warned (a bad position, velocity or acceleration) and reset a simulation: its run is void."""
+
+# OpenMP's default spin-wait burns the core a waiting thread holds, and with the other core busy (a shared
+# machine) one parallel region then takes milliseconds: 6-8 ms against 0.35 ms passive, measured here
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 # ---------------------------------------------------------------------------------------------- MuJoCo's C API
 _LIB_PATH = next(str(p) for p in Path(mujoco.__file__).parent.glob("libmujoco.so*"))
@@ -327,15 +332,8 @@ def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
         _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _plant_par(P, S, A, I, noise, cmd, cmd_el, active):
-    for i in numba.prange(P.shape[0]):
-        if active[i]:
-            _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
-
-
 @_jit
-def _plant_ser(P, S, A, I, noise, cmd, cmd_el, active):
+def _plant(P, S, A, I, noise, cmd, cmd_el, active):
     for i in range(P.shape[0]):
         if active[i]:
             _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
@@ -575,8 +573,9 @@ class MountEngine:
             active &= mask
         for i in np.flatnonzero((self._noise_std > 0) & active):
             self._refill(i, 1)
-        (_plant_par if _parallel(self.n) else _plant_ser)(self.P, self.S, self.A, self.I, self.noise, cmd, cmd_el,
-                                                          active)
+        # one period is too short for threads: launching a parallel region costs 6-7 ms on this machine's VM
+        # (measured, scripts/bench_env.py), against 0.5 ms for 64 simulations' period on one core
+        _plant(self.P, self.S, self.A, self.I, self.noise, cmd, cmd_el, active)
         failed = np.flatnonzero(active & (self.S[:, S_STATUS] == FAILED))
         if len(failed):
             self._warn(failed)
