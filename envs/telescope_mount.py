@@ -19,6 +19,20 @@ def _overrides(kwargs: dict) -> dict:
     return {key.replace("__", "."): value for key, value in kwargs.items()}
 
 
+def env_scenario(scenario, overrides, kwargs, torque_limit, both_axes) -> MountScenario:
+    """The scenario an env runs: ``scenario`` with the dotted ``overrides`` and the ``make`` keywords, its torque
+    limit ``torque_limit`` where it has none, and the elevation hold off with ``both_axes``."""
+    check_number("torque_limit", torque_limit, 0, strict=True)
+    scn = get_scenario(scenario, {**(overrides or {}), **_overrides(kwargs)})
+    if not isinstance(scn, MountScenario):
+        raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
+    if math.isinf(scn.mount.torque_limit):
+        scn = with_overrides(scn, {"mount.torque_limit": torque_limit})
+    if both_axes:
+        scn = with_overrides(scn, {"mount.el_hold.enabled": False})
+    return scn
+
+
 class TelescopeMountEnv(MujocoEnv):
     """Track the paper's slow sinusoid with the vertical (azimuth) axis of a two-axis gearless telescope mount.
 
@@ -67,14 +81,7 @@ class TelescopeMountEnv(MujocoEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not allowed: one of "
                              f"{self.metadata['render_modes']} or None (headless: no 'human' mode)")
-        check_number("torque_limit", torque_limit, 0, strict=True)
-        scn = get_scenario(scenario, {**(overrides or {}), **_overrides(kwargs)})
-        if not isinstance(scn, MountScenario):
-            raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
-        if math.isinf(scn.mount.torque_limit):
-            scn = with_overrides(scn, {"mount.torque_limit": torque_limit})
-        if both_axes:
-            scn = with_overrides(scn, {"mount.el_hold.enabled": False})
+        scn = env_scenario(scenario, overrides, kwargs, torque_limit, both_axes)
         self.scenario = self._base = scn
         self.both_axes = bool(both_axes)
         self.torque_limit = scn.mount.torque_limit

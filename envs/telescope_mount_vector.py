@@ -1,8 +1,6 @@
 """``adrc_mj/TelescopeMount-v0`` as a native gymnasium vector env: N mounts in one compiled engine."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -10,10 +8,9 @@ from gymnasium.vector.utils import batch_space
 
 from adrc_mj.metrics import ARCSEC
 from adrc_mj.mount import TORQUE_LIMIT
-from adrc_mj.scenarios import MountScenario, get_scenario, with_overrides
 from adrc_mj.validation import check_number
 
-from .telescope_mount import _overrides
+from .telescope_mount import env_scenario
 
 _INFO = ("t", "e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance", "J_e", "J_e_arcsec", "J_u",
          "J_e_int", "J_u_int", "saturated", "diverged")
@@ -45,14 +42,7 @@ class TelescopeMountVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not allowed in the vector env: None (render a single "
                              f"TelescopeMountEnv)")
-        check_number("torque_limit", torque_limit, 0, strict=True)
-        scn = get_scenario(scenario, {**(overrides or {}), **_overrides(kwargs)})
-        if not isinstance(scn, MountScenario):
-            raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
-        if math.isinf(scn.mount.torque_limit):
-            scn = with_overrides(scn, {"mount.torque_limit": torque_limit})
-        if both_axes:
-            scn = with_overrides(scn, {"mount.el_hold.enabled": False})
+        scn = env_scenario(scenario, overrides, kwargs, torque_limit, both_axes)
         self._e, self.scenario, self.both_axes = engine, scn, bool(both_axes)
         self.num_envs = int(num_envs)
         self.torque_limit = scn.mount.torque_limit
