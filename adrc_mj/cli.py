@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -325,23 +326,27 @@ def cmd_identify(args):
     """Fit the mount's unknowns to Table 3 and the paper's findings; the fit file, and a JSON Lines log to resume."""
     from .identify import Problem, identify, report
 
-    if args.backend != "local":
-        raise ValueError(f"--backend {args.backend!r} is not allowed yet: 'local' (the compiled engine uses every "
-                         f"core; a backend that spreads generations over machines is not built)")
+    from .sweep import BACKENDS, _backend
+
+    if args.backend not in BACKENDS:
+        raise ValueError(f"--backend {args.backend!r} is not allowed: one of {', '.join(BACKENDS)}")
     fit = [o.strip() for o in args.fit.split(",") if o.strip()]
     free = [n.strip() for n in args.free.split(",") if n.strip()] if args.free else None
     log = args.log or (os.path.splitext(args.out)[0] + ".log.jsonl")
-    problem = Problem(fit=fit, free=free, log=log)
+    problem = Problem(fit=fit, free=free, log=log, backend=args.backend)
     print(f"identify: fitting {', '.join(problem.free)} to Table 3's {', '.join(fit)}; every evaluation in {log} "
           f"(rerun the same command to resume)", file=sys.stderr, flush=True)
     try:
-        result = identify(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
-                          progress=not args.no_progress)
+        with contextlib.ExitStack() as stack:
+            if args.backend != "local":  # locally the compiled engine threads over each generation by itself
+                stack.enter_context(_backend(args.backend, args.address, args.jobs))
+            result = identify(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
+                              progress=not args.no_progress)
+            out = report(problem, result)
     except KeyboardInterrupt:
         print(f"\nadrc-mj: interrupted; the evaluations so far are in {log}: the same command resumes",
               file=sys.stderr)
         raise
-    out = report(problem, result)
     with open(args.out, "w") as fh:
         json.dump(out, fh, indent=1)
     print(json.dumps({k: out[k] for k in ("unknowns", "loss", "table3")}, indent=1))
@@ -433,7 +438,11 @@ def main(argv=None):
     p.add_argument("--free", default=None, help="unknowns to fit (default all of scenarios.UNKNOWNS)")
     p.add_argument("--out", required=True, help="the identification file (JSON), e.g. models/identified.json")
     p.add_argument("--log", default=None, help="JSON Lines log of every evaluation (default: OUT with .log.jsonl)")
-    p.add_argument("--backend", default="local", help="where the replays run (local: the compiled engine)")
+    p.add_argument("--backend", default="local",
+                   help="where the replays run: local (the compiled engine on every core), dask or ray (batches of "
+                        "64 replays per task)")
+    p.add_argument("--address", default=None, help="a running Dask scheduler or Ray head (default: start one here)")
+    p.add_argument("--jobs", type=int, default=None, help="workers of a cluster started here (default: one per core)")
     p.add_argument("--maxiter", type=int, default=30, help="differential-evolution generations (default 30)")
     p.add_argument("--popsize", type=int, default=3, help="population per free parameter (default 3)")
     p.add_argument("--seed", type=int, default=0)

@@ -32,6 +32,7 @@ import numpy as np
 
 from .observers import OBSERVERS
 from .paper import paper_row
+from .replay import replay_many
 from .scenarios import SCENARIOS, UNKNOWNS, MountUnknowns
 
 SIGMA = 0.1
@@ -62,7 +63,8 @@ class Problem:
     (default Table 3) for the observers ``fit``; evaluations are batched, cached and logged."""
 
     def __init__(self, fit=OBSERVERS, free=None, fixed: dict | None = None, targets: dict | None = None,
-                 T: float = FIT_T, qualitative: bool = True, use_prior: bool = True, log=None, nthread=None):
+                 T: float = FIT_T, qualitative: bool = True, use_prior: bool = True, log=None, nthread=None,
+                 backend: str = "local"):
         from .observers import parse_name
 
         self.fit = list(fit)
@@ -78,7 +80,7 @@ class Problem:
             raise ValueError(f"unknown parameter(s) {bad}: known {', '.join(UNKNOWNS)}")
         self.fixed = MountUnknowns(**(fixed or {}))
         self.targets = targets if targets is not None else paper_targets(self.fit)
-        self.T, self.nthread = float(T), nthread
+        self.T, self.nthread, self.backend = float(T), nthread, backend
         self.qualitative = qualitative and "am-reso" in self.fit
         self.use_prior = bool(use_prior)
         u = [UNKNOWNS[n] for n in self.free]
@@ -154,8 +156,6 @@ class Problem:
     def evaluate(self, X) -> list[dict]:
         """Rows (residuals, loss, costs) for the parameter vectors ``X`` (one per row), one batch of replays for
         those not yet known."""
-        from .replay import replay_many
-
         X = np.atleast_2d(np.asarray(X, dtype=float))
         keys = [tuple(float(v) for v in x) for x in X]
         todo = [k for k in dict.fromkeys(keys) if k not in self.cache]
@@ -168,7 +168,7 @@ class Problem:
                     n = len(_residual_names(self))
                     rows.append({"x": list(k), "costs": {}, "error": str(err), "loss": 0.5 * FAIL**2 * n,
                                  "residuals": [FAIL] * n})
-            flat = replay_many([r for rs in runs.values() for r in rs], nthread=self.nthread) if runs else []
+            flat = self._replay([r for rs in runs.values() for r in rs]) if runs else []
             j = 0
             for k, rs in runs.items():
                 rows.append(self._row(k, flat[j:j + len(rs)]))
@@ -180,6 +180,12 @@ class Problem:
         for k in keys:
             self.visited.setdefault(k, self.cache[k])
         return [self.cache[k] for k in keys]
+
+    def _replay(self, runs: list[dict]) -> list:
+        if self.backend == "local":
+            return replay_many(runs, nthread=self.nthread)
+        from .sweep import replay_chunks
+        return replay_chunks(runs, self.backend)
 
     def _row(self, x, results) -> dict:
         r, costs = [], {}
@@ -291,8 +297,6 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
     freedom as free parameters), with the parameters' and Table 3's ranges over that set (at the fit's T; the
     held-out rows replayed for every member) and the share in which AM RESO at 450 runs without saturating."""
     from scipy.stats import chi2
-
-    from .replay import replay_many
 
     best = result["best"]
     u = problem.unknowns(best["x"])

@@ -395,6 +395,24 @@ def _backend(backend: str, address: str | None, n_jobs: int | None):
             ray.shutdown()
 
 
+def replay_chunks(runs: list[dict], backend: str = "local") -> list:
+    """:func:`adrc_mj.replay_many` of ``runs`` under the active backend (inside :func:`_backend`), in order: in
+    this process on every core (``local``), or in batches of :data:`MOUNT_BATCH`, one per task on one thread
+    each (``dask``, ``ray``)."""
+    from .replay import replay_many
+    if backend == "local":
+        return replay_many(runs)
+    chunks = [runs[i:i + MOUNT_BATCH] for i in range(0, len(runs), MOUNT_BATCH)]
+    if backend == "ray":
+        import ray
+        task = ray.remote(num_cpus=1)(replay_many)
+        parts = ray.get([task.remote(c, nthread=1) for c in chunks])
+    else:
+        import joblib
+        parts = joblib.Parallel()(joblib.delayed(replay_many)(c, nthread=1) for c in chunks)
+    return [r for part in parts for r in part]
+
+
 def _is_mount(scenario) -> bool:
     from .scenarios import MountScenario
     return isinstance(get_scenario(scenario), MountScenario)

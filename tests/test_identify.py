@@ -94,3 +94,13 @@ def test_the_committed_fits_reproduce_their_own_residuals(name):
     assert row["loss"] == pytest.approx(data["loss"], rel=1e-9)
     scn = load_identified(path)
     assert scn.mount.axis.mode == data["unknowns"]["mode"] and scn.controller.kp == data["unknowns"]["kp"]
+
+
+def test_the_dask_backend_gives_the_local_numbers():
+    pytest.importorskip("dask.distributed")
+    from adrc_mj.sweep import _backend
+    x = Problem(fit=FIT, free=FREE, T=5.5).x0
+    local = Problem(fit=FIT, free=FREE, T=5.5).evaluate([x, x + 0.05])
+    with _backend("dask", None, 2):
+        remote = Problem(fit=FIT, free=FREE, T=5.5, backend="dask").evaluate([x, x + 0.05])
+    assert [r["residuals"] for r in remote] == [r["residuals"] for r in local]
