@@ -112,17 +112,17 @@ def _expected(mu: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return tuple(np.where(square, gs, ga) for ga, gs in zip(g_abs, g_sq))
 
 
-def _chunk_terms(run: linear.Run, grid: linear.CostGrid, P: np.ndarray):
+def _chunk_terms(run: linear.Run, P: np.ndarray):
     """Each cost's expectation and, per chunk, its Mehler vector alpha_c and matrix beta_c (module doc)."""
     sub, _ = _noise_states(run)
-    C, n, _ = run.X.shape
+    grid, (C, n, _) = run.grid, run.X.shape
     k, p = len(sub), len(COSTS)
     mean = np.zeros(p)
     alpha, beta = np.zeros((C, p, k)), np.zeros((C, p, k, k))
     for mode, L, sel in grid.batches(run, width=p * k):
         rows = grid.rows(mode, L * grid.m)  # (4, K + 1, n)
         w, r, G = grid.weights(L), rows[..., sub], len(sel)
-        mu = (rows.reshape(-1, n) @ run.X[sel, :, 0].T).reshape(p, len(w), G)
+        mu = np.matmul(rows, run.X[sel, :, 0].T)  # (4, K + 1, G)
         rP = np.matmul(r.reshape(1, -1, k), P[sel])  # (G, 4 (K + 1), k)
         var = np.einsum("gij,ij->gi", rP, r.reshape(-1, k)).T.reshape(p, len(w), G)
         g, a, b = _expected(mu, np.maximum(var, 0.0))
@@ -161,14 +161,13 @@ def expected_costs(scenario="sim-noisy", observer="am-eso5", omega_o: float | No
     obs = make_observer(observer, omega_o, omega_r=scn.observer.omega_r)
     with linear.one_blas_thread():
         run = _mean_run(scn, obs)
-        grid = linear.CostGrid(run.loop, scn.dt)
         if math.isfinite(scn.controller.tau_max):  # the mean run must stay below it, as every simulated run must
-            linear.costs(run, grid)
+            linear.costs(run)
         P, T, _ = _covariances(run, scn.noise.variance)
-        mean, alpha, beta = _chunk_terms(run, grid, P)
+        mean, alpha, beta = _chunk_terms(run, P)
         row = {"observer": observer, "omega_o": float(omega_o)}
         row.update({k: float(x) for k, x in zip(COSTS, mean)})
         if std:
             row.update({k + "_std": float(x) for k, x in zip(COSTS, _std(alpha, beta, P, T))})
-    row["cost_dt"] = grid.h
+    row["cost_dt"] = run.grid.h
     return row

@@ -172,7 +172,8 @@ def one_blas_thread():
 class Run:
     """A propagated run: its chunks (start on the output grid, length in output steps, mode) and the state at
     each chunk start after its resets, ``X[c, :, s]`` for chunk c of run s; ``X_end`` is the state at ``T``.
-    ``jumps[(mode, L)]`` is the transition over ``L`` output steps, ``step`` the one over one."""
+    ``jumps[(mode, L)]`` is the transition over ``L`` output steps, ``step`` the one over one; ``grid`` the
+    quadrature of its costs."""
 
     scn: LinearScenario
     loop: ClosedLoop
@@ -184,6 +185,7 @@ class Run:
     X_end: np.ndarray
     step: tuple[np.ndarray, np.ndarray]
     jumps: dict = field(repr=False)
+    grid: CostGrid = field(repr=False)
 
     def groups(self):
         """``(mode, L, chunks)`` for each set of chunks with one mode and one length: they share every row."""
@@ -217,10 +219,11 @@ def propagate_loop(scn: LinearScenario, loop: ClosedLoop, sched: Schedule, noise
     modes = (starts >= sched.k_on).astype(int)
     drawn = np.searchsorted(sched.holds, starts)  # the noise sample a chunk starting at a hold instant draws
     drawn = np.where(np.isin(starts, sched.holds), drawn, -1).tolist()
-    step = (expm(loop.M[0] * dt), expm(loop.M[1] * dt))
+    grid = CostGrid(loop, dt)
+    step = tuple(np.linalg.matrix_power(sub, grid.m) for sub in grid.step)  # the output step: m cost-grid steps
     keys = list(zip(modes.tolist(), lengths.tolist()))
     jumps = {key: np.linalg.matrix_power(step[key[0]], key[1]) for key in set(keys)}
-    iw = loop.index.get("w")
+    iw = loop.index["w"]
     Xs = np.zeros((len(starts), loop.M[0].shape[0], noise.shape[1]))
     # the one sequential loop of a run: the chunk's resets in place, then one product into the next chunk
     for c, (a, key, j) in enumerate(zip(starts.tolist(), keys, drawn)):
@@ -236,7 +239,7 @@ def propagate_loop(scn: LinearScenario, loop: ClosedLoop, sched: Schedule, noise
     if not (finite.all() and np.isfinite(X_end).all()):
         t = starts[np.argmin(finite)] * dt if not finite.all() else scn.T
         raise FloatingPointError(f"simulation with {name} diverged: non-finite values from t={t:.4g} s")
-    return Run(scn, loop, sched, starts, lengths, modes, Xs, X_end, step, jumps)
+    return Run(scn, loop, sched, starts, lengths, modes, Xs, X_end, step, jumps, grid)
 
 
 def row_powers(rows: np.ndarray, step: np.ndarray, K: int) -> np.ndarray:
@@ -271,7 +274,7 @@ def trace(run: Run) -> tuple[np.ndarray, dict]:
 def substeps(loop: ClosedLoop, dt: float) -> int:
     """Cost-grid steps per output step: enough that the loop's fastest mode has ``|lambda| h <= H_MAX``."""
     fastest = max(float(np.abs(np.linalg.eigvals(M)).max()) for M in loop.M)
-    return max(1, math.ceil(fastest * dt / H_MAX * (1 - 1e-12)))
+    return max(1, math.ceil(fastest * dt / H_MAX * (1 - 1e-12)))  # an exact multiple is not rounded up
 
 
 class CostGrid:
@@ -281,18 +284,17 @@ class CostGrid:
     def __init__(self, loop: ClosedLoop, dt: float):
         self.loop, self.m = loop, substeps(loop, dt)
         self.h = dt / self.m
-        self._step = [expm(M * self.h) for M in loop.M]
-        self._rows: dict = {}
+        self.step = tuple(expm(M * self.h) for M in loop.M)
+        self._rows: dict = {}  # mode -> rows at sub-steps 0..K for the largest K asked, shape (4, K + 1, n)
 
     def rows(self, mode: int, K: int) -> np.ndarray:
         """The cost signals' rows (in the order of :data:`metrics.COSTS`) at sub-steps 0..K, shape (4, K + 1, n):
-        signal-major, so that each signal's samples are contiguous."""
-        if (mode, K) not in self._rows:
-            longest = self._rows.get(mode)
-            if longest is None or len(longest) <= K:
-                self._rows[mode] = longest = row_powers(self.loop.cost_rows[mode], self._step[mode], K)
-            self._rows[mode, K] = np.ascontiguousarray(longest[:K + 1].transpose(1, 0, 2))
-        return self._rows[mode, K]
+        signal-major, so that each signal's rows are one matrix and its samples come out contiguous."""
+        rows = self._rows.get(mode)
+        if rows is None or rows.shape[1] <= K:
+            powers = row_powers(self.loop.cost_rows[mode], self.step[mode], K)
+            self._rows[mode] = rows = np.ascontiguousarray(powers.transpose(1, 0, 2))
+        return rows[:, :K + 1]
 
     def weights(self, L: int) -> np.ndarray:
         """Quadrature weights of the ``L m + 1`` cost-grid samples of a chunk of ``L`` output steps."""
@@ -310,16 +312,16 @@ class CostGrid:
                 yield mode, L, sel[i:i + size]
 
 
-def costs(run: Run, grid: CostGrid) -> dict:
+def costs(run: Run) -> dict:
     """``J_e, J_u, J_f, J_f_true`` of each run, arrays of shape (runs,); see the module doc for the quadrature.
     ValueError where |tau| reaches ``controller.tau_max``: the exact propagation does not model saturation."""
-    _, n, S = run.X.shape
+    grid, (_, n, S) = run.grid, run.X.shape
     J = np.zeros((len(metrics.COSTS), S))
     tau_max, first, peak = run.scn.controller.tau_max, math.inf, 0.0
     for mode, L, sel in grid.batches(run):
         rows = grid.rows(mode, L * grid.m)
         X = run.X[sel].transpose(1, 0, 2).reshape(n, -1)  # (n, chunks x runs): one product for the batch
-        V = np.abs(rows.reshape(-1, n) @ X).reshape(len(rows), -1, X.shape[1])  # (signals, samples, chunks x runs)
+        V = np.abs(np.matmul(rows, X))  # (signals, samples, chunks x runs): one product per signal
         if math.isfinite(tau_max):  # checked on the cost grid, which sees the peaks between output samples
             tau = V[_TAU].reshape(-1, len(sel), S).max(axis=2)
             i, c = np.nonzero(tau > tau_max)

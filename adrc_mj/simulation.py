@@ -89,10 +89,9 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
         obs = make_observer(observer, omega_o, omega_r=scn.observer.omega_r)
         with linear.one_blas_thread():
             run = linear.propagate(scn, obs, seeds)
-            grid = linear.CostGrid(run.loop, scn.dt)
-            c = linear.costs(run, grid)
+            c = linear.costs(run)
             t, sig = linear.trace(run) if trace else (None, {})
-        cost_dt = grid.h
+        cost_dt = run.grid.h
     if len(seeds) == 1:
         c = {k: float(v[0]) for k, v in c.items()}
     return Result(scn, observer, float(omega_o), seeds, t, sig, c, cost_dt)

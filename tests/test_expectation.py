@@ -46,7 +46,7 @@ def test_J_u_standard_deviation_is_exact():
     o = make_observer("eso5", 76.94)
     H = len(_holds(scn, o))
     mean, unit = (linear.propagate(scn, o, noise=noise) for noise in (np.zeros((H, 1)), np.eye(H)))
-    grid = linear.CostGrid(mean.loop, scn.dt)
+    grid = mean.grid
     assert grid.m == 2  # eso5's fastest pole (140 rad/s) splits the 1 ms output step
     mu, G, c = [], [], []
     for k, (L, mode) in enumerate(zip(mean.lengths.tolist(), mean.modes.tolist())):

@@ -41,7 +41,7 @@ def test_J_f_is_against_f_without_the_reference_acceleration(table1):
 
 def _costs_with(obs):
     run = linear.propagate(get_scenario("sim-clean"), obs)
-    return {k: float(v[0]) for k, v in linear.costs(run, linear.CostGrid(run.loop, run.scn.dt)).items()}
+    return {k: float(v[0]) for k, v in linear.costs(run).items()}
 
 
 def test_printed_am_gain_0_025_fits_the_table_worse_than_0_0225(table1):
@@ -131,7 +131,7 @@ def test_a_switched_on_signal_integrates_to_its_closed_form():
                             np.zeros(0, dtype=int))
     run = linear.propagate_loop(scn, loop, sched, np.zeros((0, 1)))
     assert 45 in run.lengths.tolist()
-    J = {k: float(v[0]) for k, v in linear.costs(run, linear.CostGrid(loop, scn.dt)).items()}
+    J = {k: float(v[0]) for k, v in linear.costs(run).items()}
     cos_part = (math.cos(w * t_s) - math.cos(w * T)) / w
     int_x = A * cos_part + B * (T - t_s)
     int_x2 = (A**2 * ((T - t_s) / 2 - (math.sin(2 * w * T) - math.sin(2 * w * t_s)) / (4 * w)) + 2 * A * B * cos_part
