@@ -601,7 +601,10 @@ class MountEngine:
             k_next = min(k_now + CHUNK, k_end)
             for i in np.flatnonzero((self._noise_std > 0) & running):
                 self._refill(i, k_next - int(self.S[i, S_K]))
+            done = self.S[:, S_K].sum()
             loop(self.P, self.S, self.A, self.I, self.noise, ctrl.C, ctrl.X, ctrl.OM, ctrl.W, self.R, float(k_next))
+            if self.S[:, S_K].sum() == done and np.array_equal(self.S[:, S_STATUS] == OK, running):  # never a hang
+                raise RuntimeError(f"the engine made no progress past period {k_now}")
             failed = np.flatnonzero(running & (self.S[:, S_STATUS] == FAILED))
             if len(failed):
                 self._warn(failed)

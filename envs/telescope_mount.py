@@ -98,6 +98,9 @@ class TelescopeMountEnv(MujocoEnv):
                                                                                 quality["offsamples"])
         if not quality["reflection"]:
             self.model.mat_reflectance[:] = 0.0
+        # the off-screen buffer of the frame's size, not the scene's 1280x720 (MujocoEnv keeps the larger):
+        # every frame clears and shadows the whole buffer
+        self.model.vis.global_.offwidth, self.model.vis.global_.offheight = width, height
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         if camera_name not in cameras:
             raise ValueError(f"camera_name={camera_name!r} is not allowed: one of {cameras}")
