@@ -571,10 +571,11 @@ class MountEngine:
         active = self.S[:, S_STATUS] == OK
         if mask is not None:
             active &= mask
-        for i in np.flatnonzero((self._noise_std > 0) & active):
+        low = (self._noise_std > 0) & active & (self.S[:, S_NOISE_I] >= self._noise_buf)
+        for i in np.flatnonzero(low):
             self._refill(i, 1)
-        # one period is too short for threads: launching a parallel region costs 6-7 ms on this machine's VM
-        # (measured, scripts/bench_env.py), against 0.5 ms for 64 simulations' period on one core
+        # one period on one thread: between two env steps the pool's threads fall asleep, and waking them costs
+        # more than the period (64 envs: 0.83 ms a step threaded, 0.53 ms on one thread, scripts/bench_env.py)
         _plant(self.P, self.S, self.A, self.I, self.noise, cmd, cmd_el, active)
         failed = np.flatnonzero(active & (self.S[:, S_STATUS] == FAILED))
         if len(failed):
