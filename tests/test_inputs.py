@@ -317,3 +317,10 @@ def test_cli_refuses_unbounded_requests_with_the_value_and_the_limit(tmp_path, c
     err = capsys.readouterr().err
     assert "seconds=1e+09 at fps=30 (30,000,000,000 frames) is not allowed" in err and "ADRC_MJ_MAX_SECONDS" in err
     assert not (tmp_path / "v.mp4").exists()
+
+
+@pytest.mark.parametrize("overrides", [{"T": 1e9}, {"dt": 1e-12}])
+def test_a_linear_run_out_of_proportion_is_refused_before_it_starts(overrides):
+    from adrc_mj import simulate
+    with pytest.raises(ValueError, match="output samples.*not allowed"):
+        simulate("sim-clean", "eso3", overrides=overrides)
