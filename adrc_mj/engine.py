@@ -294,7 +294,7 @@ def _ctrl_update(C, X, OM, W, i, tau_applied):
 
 
 @_jit
-def _record(R, P, S, C, i, k, tau_cmd, f_hat, ed_hat, h_hat):
+def _record(R, S, i, k, tau_cmd, f_hat, ed_hat, h_hat):
     if R.shape[2] > k:
         R[i, 0, k] = S[i, S_Q]
         R[i, 1, k], R[i, 2, k], R[i, 3, k] = S[i, S_Y], S[i, S_QD], S[i, S_E]
@@ -317,7 +317,7 @@ def _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end):
         cmd = (tau / lim) * lim if lim < math.inf else tau  # env driven by ADRCPolicy agree bit for bit
         _plant_period(P, S, A, I, noise, i, cmd, math.nan)
         _ctrl_update(C, X, OM, W, i, S[i, S_TAU_APPLIED])
-        _record(R, P, S, C, i, k, cmd, f_hat, ed_hat, h_hat)
+        _record(R, S, i, k, cmd, f_hat, ed_hat, h_hat)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -631,9 +631,9 @@ class MountEngine:
         cols = [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])
         return self.S[:, cols]
 
-    def trace(self, i: int, n: int | None = None) -> dict:
-        """The recorded signals of simulation ``i`` (its first ``n`` periods)."""
-        k = int(self.S[i, S_K]) if n is None else n
+    def trace(self, i: int) -> dict:
+        """The recorded signals of simulation ``i``, one value per control period it ran."""
+        k = int(self.S[i, S_K])
         return {name: self.R[i, j, :k].copy() for j, name in enumerate(SIGNALS)}
 
 
@@ -644,14 +644,9 @@ def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray
     return out
 
 
-@_jit
-def _update_one(C, X, OM, W, i, tau_applied):
-    _ctrl_update(C, X, OM, W, i, tau_applied)
-
-
 def policy_update(ctrl: ControllerRows, i: int, tau_applied: float) -> None:
     """Feed controller ``i`` the torque applied over the period its last command opened."""
-    _update_one(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, i, tau_applied)
+    _ctrl_update(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, i, tau_applied)
 
 
 def set_threads(nthread: int | None) -> None:

@@ -163,20 +163,3 @@ def _result(eng, i: int, run: dict, t) -> ReplayResult:
                             signals=signals)
     costs = {k: float(v[i]) for k, v in eng.costs().items()}
     return ReplayResult(run, "saturated" if costs["saturated"] > 0 else "ok", costs, t=tt, signals=signals)
-
-
-def run(scn: MountScenario, observer: str, omega_o: float, seed: int = 0):
-    """One replay of ``scn`` with its trace: ``t`` (end of each period), the signals and Table 3's costs; raises
-    :class:`Diverged` if the loop loses the reference and :class:`adrc_mj.engine.SimulationFailed` if MuJoCo
-    reset it."""
-    from .engine import SimulationFailed
-
-    (res,) = replay_many([{"observer": observer, "omega_o": omega_o, "seed": seed}], record=True, scenario=scn,
-                         nthread=1)
-    if res.status == "unstable":
-        raise Unstable(res.error)
-    if res.status == "diverged":
-        raise Diverged(observer, omega_o, res.t[-1] if len(res.t) else 0.0, res.error)
-    if res.status == "failed":
-        raise SimulationFailed(f"mount replay with {observer} at omega_o={omega_o:g}: {res.error}")
-    return res.t, res.signals, res.costs

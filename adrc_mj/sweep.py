@@ -495,12 +495,6 @@ def run_batch(runs: list[Run]) -> list[dict]:
     return mount_rows(runs)
 
 
-def _tasks(todo: list[Run]) -> list[list[Run]]:
-    mount = [r for r in todo if _is_mount(r.scenario)]
-    linear = [[r] for r in todo if not _is_mount(r.scenario)]
-    return linear + [mount[i:i + MOUNT_BATCH] for i in range(0, len(mount), MOUNT_BATCH)]
-
-
 def _results(todo: list[Run], backend: str):
     """Rows in completion order. Linear runs are joblib tasks under the active backend, one run each; mount runs
     go in batches of :data:`MOUNT_BATCH` to the compiled engine, which threads over a batch by itself: locally
@@ -508,15 +502,17 @@ def _results(todo: list[Run], backend: str):
     batch per task. joblib's Ray backend can neither stream results nor keep its pool between calls (about 1.4 s
     each), so Ray gets its own futures, taken as they finish."""
     import joblib
-    tasks = _tasks(todo)
+    is_mount = [_is_mount(r.scenario) for r in todo]
+    mount = [r for r, m in zip(todo, is_mount) if m]
+    batches = [mount[i:i + MOUNT_BATCH] for i in range(0, len(mount), MOUNT_BATCH)]
+    linear = [r for r, m in zip(todo, is_mount) if not m]
     if backend == "local":
-        linear = [t[0] for t in tasks if len(t) == 1 and not _is_mount(t[0].scenario)]
-        for t in tasks:
-            if len(t) > 1 or _is_mount(t[0].scenario):
-                yield from mount_rows(t)
+        for batch in batches:
+            yield from mount_rows(batch)
         if linear:
             yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_one)(r) for r in linear)
         return
+    tasks = [[r] for r in linear] + batches
     if backend != "ray":
         for rows in joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_batch)(t) for t in tasks):
             yield from rows
