@@ -62,14 +62,11 @@ _JOINTS = ("az_motor", "az_flex", "el_motor", "el_flex")
 
 
 def model_path(name: str = "scene.xml") -> Path:
-    """Absolute path of a model file: ``adrc_mj/models/<name>`` (installed package data) if it exists,
-    else ``<repo>/models/<name>`` (the source tree: ``models/`` next to ``adrc_mj/``)."""
-    pkg = Path(__file__).resolve().parent
-    candidates = (pkg / "models" / name, pkg.parent / "models" / name)
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise FileNotFoundError(f"model file {name!r} not found; looked in " + ", ".join(str(c) for c in candidates))
+    """Absolute path of ``adrc_mj/models/<name>`` (package data; in the source tree a link to ``models/``)."""
+    path = Path(__file__).resolve().parent / "models" / name
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {name!r} not found in {path.parent}")
+    return path
 
 
 _default_model_path = model_path  # Mount's argument of the same name shadows the function
