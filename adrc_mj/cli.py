@@ -1,4 +1,5 @@
-"""Command line: ``adrc-mj simulate | table | tune | sweep | export | plot-sweep | bode | plot | video``."""
+"""adrc-mj: extended-state observers in an ADR controller, on the paper's linear plant and a MuJoCo telescope
+mount. Each command's --help lists its options with their defaults; the docs are in the repository's docs/."""
 from __future__ import annotations
 
 import argparse
@@ -14,6 +15,8 @@ from .validation import check_seeds
 # Each command imports what it runs where it runs it: scipy, MuJoCo and the sweep's backends take about a second
 # to load, which neither ``adrc-mj --help`` nor a command that does not use them should wait for.
 TARGET_JE = 0.01  # the paper's common J_e (Tables 1-2)
+_OBSERVER_HELP = ("eso3, eso5, reso, am-eso3, am-eso5, am-reso; any order n as eso<n> / am-eso<n> (n <= 20), "
+                  "resonant ones as reso / am-reso")
 
 
 class _ScenarioNames:
@@ -57,6 +60,21 @@ def _seeds(n, first=0, sweep=False):
 
 def _num(x):
     return f"{x:.2f}" if abs(x) >= 1 else f"{x:.4f}"
+
+
+@contextlib.contextmanager
+def _search_progress(observer, enabled=True):
+    """A progress line on stderr for one observer's omega_o search: evaluations so far and the last one's J_e
+    (the searches take tens of evaluations, up to minutes on Monte Carlo seeds)."""
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+    with tqdm(desc=f"{observer}: searching omega_o", unit=" eval", leave=False, file=sys.stderr) as bar:
+        def update(omega_o, costs):
+            bar.set_postfix_str(f"omega_o={omega_o:.4g} J_e={costs['J_e']:.4g}", refresh=False)
+            bar.update()
+        yield update
 
 
 def _fmt_row(row, paper, tuned_from=None):
@@ -149,8 +167,11 @@ def cmd_table(args):
             row = batch[obs]
             line = _mount_line(row, paper)
         else:
-            omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected) if args.tune \
-                else paper["omega_o"]
+            omega = paper["omega_o"]
+            if args.tune:
+                with _search_progress(obs, not args.json) as progress:
+                    omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected,
+                                 progress=progress)
             if args.expected:
                 row = expected_costs(scenario, obs, omega, overrides)
             else:
@@ -214,8 +235,9 @@ def cmd_plot_sweep(args):
         raise ValueError(f"sweep file {args.file!r} has no rows")
     scenarios = sorted({r["scenario"] for r in rows})
     name = os.path.splitext(os.path.basename(args.file))[0]
-    print(sweep_figure(rows, os.path.join(args.out, f"{name}.png"), title=f"sweep {name} ({', '.join(scenarios)}): "
-                       "mean over seeds, band from least to largest; x: unstable or diverged; o: torque saturated"))
+    print(sweep_figure(rows, os.path.join(args.out, f"{name}.png"),
+                       title=f"{os.path.basename(args.file)} ({', '.join(scenarios)}): mean over seeds, band from "
+                             "least to largest; x: unstable or diverged; o: torque saturated"))
 
 
 def _observers(text):
@@ -240,14 +262,16 @@ def cmd_tune(args):
     rows = []
     for obs in _observers(args.observer):
         status = "ok"
-        if args.minimize:  # closed-form expectation on the linear scenarios, Monte Carlo seeds on the mount
-            try:
-                omega, _ = minimize(obs, args.scenario, args.minimize, overrides, seeds, (args.low, args.high),
-                                    expected=linear, max_J_u=args.max_J_u)
-            except AtBracketEdge as edge:  # a result for this observer, not a failure of the others
-                omega, status = edge.omega_o, str(edge)
-        else:
-            omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high))
+        with _search_progress(obs, not args.json) as progress:
+            if args.minimize:  # closed-form expectation on the linear scenarios, Monte Carlo seeds on the mount
+                try:
+                    omega, _ = minimize(obs, args.scenario, args.minimize, overrides, seeds, (args.low, args.high),
+                                        expected=linear, max_J_u=args.max_J_u, progress=progress)
+                except AtBracketEdge as edge:  # a result for this observer, not a failure of the others
+                    omega, status = edge.omega_o, str(edge)
+            else:
+                omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high),
+                             progress=progress)
         if args.minimize and linear:
             row = expected_costs(args.scenario, obs, omega, overrides)
         else:
@@ -352,90 +376,110 @@ def cmd_identify(args):
     print(json.dumps({k: out[k] for k in ("unknowns", "loss", "table3")}, indent=1))
 
 
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Every option's default in its help (where it has one: a flag's False and a None that the help explains
+    are left out), and descriptions kept as written."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in (action.help or ""):
+            return action.help
+        return f"{action.help} (default: %(default)s)"
+
+
+def _version():
+    from importlib.metadata import version  # not mujoco's own __version__: importing MuJoCo takes 0.3 s
+    return f"adrc-mj {version('adrc-mj')} (MuJoCo {version('mujoco')}, gymnasium {version('gymnasium')})"
+
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="adrc-mj", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(prog="adrc-mj", description=__doc__, formatter_class=_Help)
+    parser.add_argument("--version", action="version", version=_version())
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_parser = sub.add_parser
+    sub.add_parser = lambda *a, **kw: _add_parser(*a, formatter_class=_Help, description=kw.get("help"), **kw)
 
     def common(p, seeds=True):
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
         p.add_argument("--json", action="store_true", help="print a JSON list of rows")
         if seeds:
-            p.add_argument("--seeds", type=int, default=None, help="Monte Carlo over this many noise seeds")
+            p.add_argument("--seeds", type=int, default=None,
+                           help="Monte Carlo over this many noise seeds (default: 20 for Table 2, else 1)")
 
     p = sub.add_parser("simulate", help="run one observer in one scenario")
     p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--observer", default="am-eso5")
-    p.add_argument("--omega-o", type=float, default=None, help="observer bandwidth (default: the paper's)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--observer", default="am-eso5", help=_OBSERVER_HELP)
+    p.add_argument("--omega-o", type=float, default=None, help="observer bandwidth [rad/s] (default: the paper's)")
+    p.add_argument("--seed", type=int, default=0, help="the first noise seed")
     common(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("table", help="reproduce a table of the paper, ours beside the paper's")
-    p.add_argument("number", type=int, choices=sorted(TABLES))
+    p.add_argument("number", type=int, choices=sorted(TABLES), help="the paper's table: %(choices)s")
     p.add_argument("--tune", action="store_true", help="tune each omega_o to the common J_e = 0.01")
     p.add_argument("--expected", action="store_true",
                    help="expected costs and one-run std in closed form (no Monte Carlo)")
     p.add_argument("--model", default=None,
-                   help="Table 3's mount: identified (default), estimated, or an `adrc-mj identify` file")
+                   help="Table 3's mount: identified, estimated, or an adrc-mj identify file (default: identified)")
     common(p)
     p.set_defaults(func=cmd_table)
 
     p = sub.add_parser("sweep", help="the grid observers x omega_o x seeds x overrides, in parallel, resumable")
     p.add_argument("--scenario", required=True, choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
+    p.add_argument("--observer", default=None, help="O[,O...] (default: all six). " + _OBSERVER_HELP)
     p.add_argument("--omega-o", nargs="+", required=True, metavar="LIST|START:STOP:N[:log]",
                    help="omega_o values: 80,140,450 or 10:1000:25:log")
     p.add_argument("--seeds", type=int, default=1, help="noise seeds 0..N-1 per point")
     p.add_argument("--set", action="append", metavar="KEY=VALUE[,VALUE...]",
                    help="override a scenario parameter; several values add an axis to the grid")
     p.add_argument("--out", required=True, help="JSON-lines file; rows are appended, done runs are skipped")
-    p.add_argument("--backend", default="local", choices=["local", "dask", "ray"])
-    p.add_argument("--address", default=None, help="scheduler address for dask (tcp://host:8786) or ray")
+    p.add_argument("--backend", default="local", choices=["local", "dask", "ray"], help="where runs go: %(choices)s")
+    p.add_argument("--address", default=None, help="scheduler address for dask (tcp://host:8786) or ray "
+                                                   "(default: start one here)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("export", help="a sweep file as CSV or Parquet")
-    p.add_argument("file")
+    p.add_argument("file", help="a sweep's JSON-lines file")
     p.add_argument("--out", required=True, help="OUT.csv or OUT.parquet")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("plot-sweep", help="J_u and J_e against omega_o from a sweep file")
-    p.add_argument("file")
-    p.add_argument("--out", default="figures")
+    p.add_argument("file", help="a sweep's JSON-lines file")
+    p.add_argument("--out", default="figures", help="folder of the PNG, FILE's name with .png")
     p.set_defaults(func=cmd_plot_sweep)
 
     p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target, or that minimises a cost")
-    p.add_argument("--observer", default=None, help="O[,O...] (default: all six)")
+    p.add_argument("--observer", default=None, help="O[,O...] (default: all six). " + _OBSERVER_HELP)
     p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--target", type=float, default=TARGET_JE)
+    p.add_argument("--target", type=float, default=TARGET_JE, help="the J_e to reach [rad] (the paper's)")
     p.add_argument("--minimize", default=None, choices=["J_e", "J_u", "J_f", "J_f_true"],
                    help="find the omega_o that minimises this cost (its expectation on the linear scenarios)")
     p.add_argument("--max-J-u", dest="max_J_u", type=float, default=None,
                    help="with --minimize: bound the control effort, J_u <= this")
-    p.add_argument("--low", type=float, default=1.0)
-    p.add_argument("--high", type=float, default=1e4)
+    p.add_argument("--low", type=float, default=1.0, help="the search's lowest omega_o [rad/s]")
+    p.add_argument("--high", type=float, default=1e4, help="the search's highest omega_o [rad/s]")
     common(p)
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("bode", help="the six observers' closed-loop frequency responses and noise H2 norms")
     p.add_argument("--scenario", default="sim-noisy", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--out", default="figures")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--out", default="figures", help="folder of bode-SCENARIO.png")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
     p.add_argument("--json", action="store_true", help="print the norms as JSON")
     p.set_defaults(func=cmd_bode)
 
     p = sub.add_parser("plot", help="Figure 1 or 2 (sim-clean, sim-noisy) or Figure 4 (mount), all six observers")
     p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--out", default="figures")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--out", default="figures", help="folder of SCENARIO.png")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("identify", help="fit the mount's unknown parameters to the paper's Table 3 and findings")
     p.add_argument("--fit", default=",".join(TABLES[3]["rows"]),
                    help="observers whose Table 3 rows are fitted (default all six; eso3,eso5,reso holds the AM rows out)")
-    p.add_argument("--free", default=None, help="unknowns to fit (default all of scenarios.UNKNOWNS)")
+    p.add_argument("--free", default=None, help="unknowns to fit, N[,N...] (default: all of scenarios.UNKNOWNS)")
     p.add_argument("--out", required=True, help="the identification file (JSON), e.g. models/identified.json")
     p.add_argument("--log", default=None, help="JSON Lines log of every evaluation (default: OUT with .log.jsonl)")
     p.add_argument("--backend", default="local",
@@ -443,25 +487,27 @@ def main(argv=None):
                         "64 replays per task)")
     p.add_argument("--address", default=None, help="a running Dask scheduler or Ray head (default: start one here)")
     p.add_argument("--jobs", type=int, default=None, help="workers of a cluster started here (default: one per core)")
-    p.add_argument("--maxiter", type=int, default=30, help="differential-evolution generations (default 30)")
-    p.add_argument("--popsize", type=int, default=3, help="population per free parameter (default 3)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--maxiter", type=int, default=30, help="differential-evolution generations")
+    p.add_argument("--popsize", type=int, default=3, help="population per free parameter")
+    p.add_argument("--seed", type=int, default=0, help="the optimiser's seed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("video", help="off-screen MP4 of the mount replay (H.264, 30 fps)")
-    p.add_argument("--observer", default="reso")
-    p.add_argument("--omega-o", type=float, default=None, help="observer bandwidth (default: Table 3's)")
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--out", default="mount.mp4")
-    p.add_argument("--fps", type=int, default=30)
-    p.add_argument("--size", default="640x480", choices=["640x480", "1280x720"])
-    p.add_argument("--camera", default="fixed", choices=["fixed", "track", "both"])
+    p.add_argument("--observer", default="reso", help=_OBSERVER_HELP)
+    p.add_argument("--omega-o", type=float, default=None, help="observer bandwidth [rad/s] (default: Table 3's)")
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated (and video) seconds, > 0")
+    p.add_argument("--out", default="mount.mp4", help="the MP4 file")
+    p.add_argument("--fps", type=int, default=30, help="frames per second")
+    p.add_argument("--size", default="640x480", choices=["640x480", "1280x720"], help="frame size: %(choices)s")
+    p.add_argument("--camera", default="fixed", choices=["fixed", "track", "both"],
+                   help="view: %(choices)s (both: side by side)")
     p.add_argument("--exaggerate", type=float, default=1000.0, help="azimuth motion scale, for the view only")
-    p.add_argument("--quality", default="medium", choices=["low", "medium", "high"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--quality", default="medium", choices=["low", "medium", "high"],
+                   help="render preset: %(choices)s (low: no shadows; high: MuJoCo's defaults)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
     p.set_defaults(func=cmd_video)
 
     args = parser.parse_args(argv)

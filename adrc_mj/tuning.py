@@ -13,19 +13,24 @@ from .observers import Unstable
 from .simulation import simulate
 
 
-def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool):
+def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool, progress=None):
     """``omega_o -> costs``: means over ``seeds`` (common random numbers across calls), or with ``expected`` the
     closed-form expectations over all noise realisations; every cost ``inf`` where the observer or loop is
-    unstable. Cached, so a cost and its constraint share one run."""
+    unstable. Cached, so a cost and its constraint share one run. ``progress(omega_o, costs)``, if given, is
+    called after each evaluation."""
 
     @functools.lru_cache(maxsize=None)
     def costs(omega_o: float) -> dict:
         try:
             if expected:
-                return expected_costs(scenario, observer, omega_o, overrides, std=False)
-            return simulate(scenario, observer, omega_o, overrides, seeds=seeds, trace=False).summary()
+                out = expected_costs(scenario, observer, omega_o, overrides, std=False)
+            else:
+                out = simulate(scenario, observer, omega_o, overrides, seeds=seeds, trace=False).summary()
         except Unstable:
-            return dict.fromkeys(COSTS, np.inf)
+            out = dict.fromkeys(COSTS, np.inf)
+        if progress is not None:
+            progress(omega_o, out)
+        return out
     return costs
 
 
@@ -43,18 +48,18 @@ def _check_bracket(bracket):
 
 
 def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: dict | None = None, seeds=(0,),
-         bracket=(1.0, 1e4), cost: str = "J_e", points: int = 25, expected: bool = False) -> float:
+         bracket=(1.0, 1e4), cost: str = "J_e", points: int = 25, expected: bool = False, progress=None) -> float:
     """The smallest omega_o in ``bracket`` at which ``cost`` (see :func:`evaluator`) falls to ``target``.
 
     J_e falls with omega_o until measurement noise takes over, so the search scans ``points`` log-spaced values
     for the first crossing and refines it by Brent's method on log omega_o. Raises ValueError when no omega_o
-    in the bracket reaches the target.
+    in the bracket reaches the target. ``progress``: see :func:`evaluator`.
     """
     if not target > 0:
         raise ValueError(f"target {cost}={target!r} is not allowed: it must be > 0")
     lo, hi = _check_bracket(bracket)
     _cost(cost)
-    costs = evaluator(observer, scenario, overrides, seeds, expected)
+    costs = evaluator(observer, scenario, overrides, seeds, expected, progress)
 
     def excess(log_w):
         return costs(float(np.exp(log_w)))[cost] - target
@@ -81,8 +86,8 @@ class AtBracketEdge(ValueError):
 
 
 def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: dict | None = None, seeds=(0,),
-             bracket=(1.0, 1e4), points: int = 41, expected: bool = True, max_J_u: float | None = None
-             ) -> tuple[float, float]:
+             bracket=(1.0, 1e4), points: int = 41, expected: bool = True, max_J_u: float | None = None,
+             progress=None) -> tuple[float, float]:
     """``(omega_o, cost)`` at the least ``cost`` over ``bracket``, optionally with the control effort bounded,
     ``J_u <= max_J_u``.
 
@@ -90,11 +95,12 @@ def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: 
     ``points`` values finds the best admissible cell (unstable bands are ``inf``); a bounded Brent search on log
     omega_o refines it, or, where the effort bound is what stops it, Brent's root finder puts omega_o on the bound.
     Raises ValueError when no omega_o is admissible or the least cost sits on the bracket's edge.
+    ``progress``: see :func:`evaluator`.
     """
     lo, hi = _check_bracket(bracket)
     if max_J_u is not None and not max_J_u > 0:
         raise ValueError(f"max_J_u={max_J_u!r} is not allowed: it must be > 0")
-    costs = evaluator(observer, scenario, overrides, seeds, expected)
+    costs = evaluator(observer, scenario, overrides, seeds, expected, progress)
     _cost(cost)
 
     def objective(g):

@@ -132,3 +132,35 @@ def test_table3_replays_the_model_it_is_given(capsys, tmp_path):
     bad.write_text(json.dumps({"unknowns": {"stiffness": 1.0}}))
     assert main(["table", "3", "--model", str(bad)]) == 2
     assert "stiffness" not in capsys.readouterr().out and main(["table", "1", "--model", "estimated"]) == 2
+
+
+def test_version_names_the_package_and_mujoco(capsys):
+    from importlib.metadata import version
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert f"adrc-mj {version('adrc-mj')}" in out and f"MuJoCo {version('mujoco')}" in out
+
+
+@pytest.mark.parametrize("command, shown", [
+    ("video", ["(default: 10.0)", "(default: mount.mp4)", "fixed, track, both"]),
+    ("plot-sweep", ["(default: figures)"]),
+    ("tune", ["(default: 0.01)", "(default: all six)", "am-reso"]),
+    ("table", ["(default: 20 for Table 2, else 1)", "1, 2, 3"]),
+])
+def test_subcommand_help_gives_defaults_and_choices(capsys, command, shown):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps lines at the terminal's width
+    for text in shown:
+        assert text in out
+    assert "``" not in out and "(default: None)" not in out and "(default: False)" not in out
+
+
+def test_tune_reports_progress_per_evaluation():
+    from adrc_mj.tuning import tune
+    seen = []
+    omega = tune("eso3", "sim-clean", 0.01, progress=lambda w, c: seen.append((w, c["J_e"])))
+    assert len(seen) >= 25  # the scan's 25 points, then Brent's refinements
+    assert any(w == pytest.approx(omega, rel=1e-5) and je == pytest.approx(0.01, rel=1e-4) for w, je in seen)
