@@ -314,9 +314,16 @@ def render_video(out, observer: str = "reso", omega_o: float | None = None, seco
     ``ms_per_frame`` (rendering: the view's ``mj_forward``, ``update_scene`` and ``render`` of every camera),
     ``ms_sim_per_frame`` (the env steps between two frames), ``ms_overlay_per_frame``, ``ms_encode_per_frame``,
     and ``wall_s``. Raises ValueError for a bad argument, :class:`adrc_mj.replay.Diverged` if the loop diverges
-    (the frames so far are kept in the file).
+    (the frames so far are kept in the file: they show the divergence), OSError if the encoder's file does not
+    hold every frame (a full disk).
+
+    The MP4 is written to a hidden file beside ``out`` and renamed when complete: an interrupted or failed
+    render (Ctrl-C, a full disk) never leaves a truncated video under the requested name.
     """
     import imageio.v2 as imageio
+    from imageio_ffmpeg import count_frames_and_secs
+
+    from .replay import Diverged
 
     path = Path(out)
     if path.suffix.lower() != ".mp4":
@@ -341,23 +348,41 @@ def render_video(out, observer: str = "reso", omega_o: float | None = None, seco
                          stats=stats)
     wall0 = time.perf_counter()
     encode_s = 0.0
-    writer = imageio.get_writer(str(path), format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=7,
-                                pixelformat="yuv420p", macro_block_size=16, ffmpeg_log_level="error",
-                                output_params=["-preset", "veryfast", "-movflags", "+faststart"])
+    part = path.with_name(f".{path.name}.part.mp4")  # same folder: the rename is atomic
+    diverged = None
     try:
-        for _, img in frames:
+        writer = imageio.get_writer(str(part), format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=7,
+                                    pixelformat="yuv420p", macro_block_size=16, ffmpeg_log_level="error",
+                                    output_params=["-preset", "veryfast", "-movflags", "+faststart"])
+        try:
+            for _, img in frames:
+                t0 = time.perf_counter()
+                writer.append_data(img)
+                encode_s += time.perf_counter() - t0
+                if bar is not None:
+                    bar.update(1)
+        except Diverged as err:
+            diverged = err
+        finally:
+            frames.close()
             t0 = time.perf_counter()
-            writer.append_data(img)
+            writer.close()
             encode_s += time.perf_counter() - t0
             if bar is not None:
-                bar.update(1)
+                bar.close()
+        # ffmpeg can exit 0 on a full disk, leaving a file that stops short or does not open at all
+        try:
+            written = count_frames_and_secs(str(part))[0]
+        except RuntimeError:
+            written = 0
+        if written != stats.get("frames", 0):
+            raise OSError(f"out={str(out)!r}: the encoder wrote {written} of {stats.get('frames', 0)} frames "
+                          f"(is the disk full?); nothing was saved")
+        os.replace(part, path)
     finally:
-        frames.close()
-        t0 = time.perf_counter()
-        writer.close()
-        encode_s += time.perf_counter() - t0
-        if bar is not None:
-            bar.close()
+        part.unlink(missing_ok=True)
+    if diverged is not None:
+        raise diverged
     n = max(stats.get("frames", 0), 1)
     return {
         "path": str(path), "frames": stats.get("frames", 0), "seconds": stats.get("frames", 0) / fps, "fps": fps,

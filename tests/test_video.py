@@ -1,5 +1,9 @@
 """Off-screen video: a 1-second MP4 renders headless, with the right length, fps and size, and moving frames."""
 import os
+import signal
+import subprocess
+import sys
+import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless; before this module imports mujoco rendering
 
@@ -104,3 +108,32 @@ def test_bad_output_path(tmp_path):
     (tmp_path / "folder.mp4").mkdir()
     with pytest.raises(ValueError, match="folder.mp4' is not allowed: it exists and is not a regular file"):
         render_video(tmp_path / "folder.mp4", seconds=1, progress=False)
+
+
+def test_full_disk_is_an_error_and_leaves_no_file(tmp_path):
+    small = tmp_path / "small"
+    small.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(small)], capture_output=True)
+    if mounted.returncode:
+        pytest.skip(f"cannot mount a 64 kB tmpfs to fill (needs root): {mounted.stderr.decode().strip()}")
+    try:
+        with pytest.raises(OSError, match="wrote 0 of 60 frames"):
+            render_video(small / "a.mp4", seconds=2, progress=False)
+        assert os.listdir(small) == []
+    finally:
+        subprocess.run(["umount", str(small)], check=True)
+
+
+def test_ctrl_c_keeps_the_previous_video_and_leaves_no_partial_file(tmp_path):
+    out = tmp_path / "mount.mp4"
+    out.write_bytes(b"the previous video")
+    proc = subprocess.Popen([sys.executable, "-m", "adrc_mj.cli", "video", "--seconds", "60", "--out", str(out),
+                             "--no-progress"], stderr=subprocess.PIPE)
+    part = tmp_path / ".mount.mp4.part.mp4"
+    deadline = time.monotonic() + 60
+    while not (part.exists() and part.stat().st_size > 0) and time.monotonic() < deadline:
+        time.sleep(0.1)  # until frames are being written
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 130, proc.stderr.read().decode()
+    assert out.read_bytes() == b"the previous video"
+    assert os.listdir(tmp_path) == ["mount.mp4"]
