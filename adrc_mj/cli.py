@@ -346,6 +346,12 @@ def cmd_video(args):
           f"render {info['ms_per_frame']:.1f} ms/frame, {info['wall_s']:.1f} s in all")
 
 
+def cmd_report(args):
+    from .report import build_report
+    info = build_report(args.out, quick=args.quick)
+    print(f"{info['path']}: {info['bytes'] / 1e6:.1f} MB in {info['wall_s']:.0f} s")
+
+
 def cmd_identify(args):
     """Fit the mount's unknowns to Table 3 and the paper's findings; the fit file, and a JSON Lines log to resume."""
     from .identify import Problem, identify, report
@@ -509,6 +515,12 @@ def main(argv=None):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
     p.set_defaults(func=cmd_video)
+
+    p = sub.add_parser("report", help="one self-contained HTML page: Tables 1-3 beside the paper's, the figures, "
+                       "the video, the mount's parameters and the versions")
+    p.add_argument("--out", required=True, help="folder for index.html (made if missing)")
+    p.add_argument("--quick", action="store_true", help="a 2 s video instead of 10 s")
+    p.set_defaults(func=cmd_report)
 
     args = parser.parse_args(argv)
     try:
