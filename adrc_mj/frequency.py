@@ -12,8 +12,11 @@ them.
 The mount is analysed as its rigid-body axis: inertia ``J_hat`` (the rotor plus the load, 30 kg m^2), the
 viscous part ``s2`` of its LuGre friction and no stiffness, under the mount scenario's controller and
 ``omega_r``, continuous in time. The 75 rad/s flexible mode is outside this model (the Bode figure marks
-it) and so is the 1 kHz sampling: the maps hold well below pi / Ts. :mod:`analysis` has the sampled two-mass
+it) and so is the 1 kHz sampling: the maps hold well below pi / Ts, and :attr:`LTI.omega_max` puts that bound a
+decade below, where the sample-and-hold's half-sample lag is 9 degrees. :mod:`analysis` has the sampled two-mass
 loop.
+
+:meth:`LTI.to_control` hands a map to python-control (the optional extra ``control``).
 """
 from __future__ import annotations
 
@@ -39,7 +42,8 @@ UNITS = {("w", "f_hat"): "(rad/s^2)/rad", ("w", "tau"): "N m/rad", ("tau_star", 
 @dataclass(frozen=True, eq=False)
 class LTI:
     """``x' = A x + B u``, ``y = C x + D u`` with ``u = inputs``, ``y = outputs``; ``hold`` (s) is how long each
-    noise sample is held."""
+    noise sample is held; ``omega_max`` (rad/s) is the highest angular frequency at which the map stands for its
+    scenario (infinite for the continuous linear plant)."""
 
     A: np.ndarray
     B: np.ndarray
@@ -50,6 +54,18 @@ class LTI:
     outputs: tuple = OUTPUTS
     observer: str = ""
     omega_o: float = math.nan
+    omega_max: float = math.inf
+
+    def to_control(self):
+        """The map as a continuous ``control.StateSpace`` with inputs ``(w, tau_star)`` and outputs
+        ``(f_hat, tau, e)`` in this order (``self.inputs``, ``self.outputs``), labelled so, the same A, B, C, D, and
+        the observer's name."""
+        try:
+            import control
+        except ImportError as err:
+            raise ImportError("LTI.to_control needs python-control: pip install 'adrc-mj[control]'") from err
+        return control.StateSpace(self.A, self.B, self.C, self.D, inputs=list(self.inputs),
+                                  outputs=list(self.outputs), name=self.observer or None)
 
 
 def _rigid_mount(scn: MountScenario) -> LinearScenario:
@@ -72,8 +88,10 @@ def loop_lti(scenario, observer: str, omega_o: float | None = None, overrides: d
     scn = get_scenario(scenario, overrides)
     if omega_o is None:
         omega_o = paper_omega(observer, scn.name)
+    omega_max = math.inf
     if isinstance(scn, MountScenario):
         lin = _rigid_mount(scn)
+        omega_max = math.pi / scn.mount.Ts / 10
     else:
         lin = get_scenario(scn, {"disturbance.amplitude": 1.0})  # tau* = s: the s column is the unit torque input
     obs = make_observer(observer, omega_o, omega_r=lin.observer.omega_r)
@@ -89,7 +107,8 @@ def loop_lti(scenario, observer: str, omega_o: float | None = None, overrides: d
         raise RuntimeError("closed_loop: an exogenous state depends on the plant or observer")
     out = [linear.OUTPUTS.index(k) for k in OUTPUTS]
     return LTI(A=M[np.ix_(keep, keep)], B=M[np.ix_(keep, inputs)], C=rows[np.ix_(out, keep)],
-               D=rows[np.ix_(out, inputs)], hold=float(lin.noise.hold), observer=observer, omega_o=float(omega_o))
+               D=rows[np.ix_(out, inputs)], hold=float(lin.noise.hold), observer=observer, omega_o=float(omega_o),
+               omega_max=omega_max)
 
 
 def omega_grid(omega) -> np.ndarray:

@@ -1,4 +1,11 @@
-"""Figures: the paper's Figures 1-2 (control error and control signal of all six observers, with a zoomed inset)."""
+"""Figures: the paper's Figures 1-2 (control error and control signal of every observer) and 4 (the mount's
+tracking error, control signal and error spectrum), each time panel beside a zoom on a short window; a sweep's
+trade-off curves; the Bode plots of :mod:`frequency`.
+
+An observer looks the same in every figure (:func:`observer_style`), and each figure has one legend, below its
+axes, so that no legend hides data. Every function saves a PNG at ``path`` and returns the path, or, with
+``path=None``, returns the open Figure (the caller closes it).
+"""
 from __future__ import annotations
 
 import os
@@ -8,113 +15,166 @@ import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from .observers import OBSERVERS  # noqa: E402
+from .observers import OBSERVERS, parse_name  # noqa: E402
 
+# A hue per structure, solid for the Luenberger observer and dashed for its AM counterpart: the paper compares the
+# two architectures of each structure, and a pair then reads as one colour.
+_HUES = {"eso3": "tab:blue", "eso5": "tab:orange", "reso": "tab:green"}
+# the orders the paper does not use (eso2, am-eso7, ...) take a hue by order
+_MORE_HUES = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+SPECTRUM_DECADES = 4  # the mount spectrum's y-axis spans this far below its highest peak on show
+
+
+def observer_style(name: str) -> dict:
+    """``{"color", "linestyle"}`` of an observer's lines, the same in every figure."""
+    am, _, n = parse_name(name)
+    return {"color": _HUES.get(name.removeprefix("am-"), _MORE_HUES[n % len(_MORE_HUES)]),
+            "linestyle": "--" if am else "-"}
+
+
+def _label(r) -> str:
+    return f"{r.observer} (omega_o={r.omega_o:g})"
+
+
+def _legend(fig, ax):
+    """The figure's one legend, below all its axes, with the labelled lines of ``ax``: the paper's six in one
+    row."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=max(1, min(len(labels), 6)), fontsize=8, frameon=False)
+
+
+def _finish(fig, path):
+    if path is None:
+        return fig
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _time_rows(panels, results, signals, zoom, t_from=-np.inf):
+    """For each ``(ylabel, result -> x)`` of ``signals``, one row of ``panels``: ``x`` against ``t >= t_from``,
+    with the zoom window shaded, and beside it the window alone."""
+    for (ax, zax), (ylabel, get) in zip(panels, signals):
+        for r in results:
+            k, z = r.t >= t_from, (r.t >= zoom[0]) & (r.t <= zoom[1])
+            x = get(r)
+            ax.plot(r.t[k], x[k], lw=0.8, label=_label(r), **observer_style(r.observer))
+            zax.plot(r.t[z], x[z], lw=1.0, **observer_style(r.observer))
+        ax.axvspan(*zoom, color="0.85", zorder=0)
+        ax.set_ylabel(ylabel)
+        zax.set_xlim(*zoom)
+        zax.set_title(f"zoom: t = {zoom[0]:g} to {zoom[1]:g} s", fontsize=8)
+        zax.xaxis.set_major_locator(MaxNLocator(3))  # the zoom is narrow: more labels would run together
+        for a in (ax, zax):
+            a.set_xlabel("t [s]")
+            a.grid(alpha=0.3)
+
+
+def _time_figure(rows, figsize):
+    """Rows of (whole run, zoom) panels, the whole run 2.5x as wide."""
+    return plt.subplot_mosaic(rows, figsize=figsize, layout="constrained", width_ratios=[2.5, 1])
 
 
 def simulation_figure(results, path, zoom=(5.0, 5.6), title=None):
-    """Control error and control signal of each Result in ``results`` over time, with an inset on ``zoom``."""
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-    for ax, (key, label) in zip(axes, (("e", "control error e [rad]"), ("tau", "control signal tau [N m]"))):
-        inset = ax.inset_axes([0.55, 0.52, 0.42, 0.43])
-        for r in results:
-            line, = ax.plot(r.t, r.signals[key][:, 0], lw=0.9, label=f"{r.observer} (omega_o={r.omega_o:g})")
-            k = (r.t >= zoom[0]) & (r.t <= zoom[1])
-            inset.plot(r.t[k], r.signals[key][k, 0], lw=0.9, color=line.get_color())
-        inset.set_xlim(*zoom)
-        inset.tick_params(labelsize=7)
-        ax.indicate_inset_zoom(inset, edgecolor="0.5")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper left", ncol=1)
-    axes[1].set_xlabel("t [s]")
+    """Figures 1-2: control error and control signal of each Result in ``results`` over time, each beside a zoom
+    on ``zoom`` (s)."""
+    fig, ax = _time_figure([["e", "ez"], ["tau", "tauz"]], (11, 7))
+    _time_rows([(ax["e"], ax["ez"]), (ax["tau"], ax["tauz"])], results,
+               [("control error e [rad]", lambda r: r.e), ("control signal tau [N m]", lambda r: r.tau)], zoom)
+    _legend(fig, ax["e"])
     if title:
-        axes[0].set_title(title)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+        fig.suptitle(title, fontsize=10)
+    return _finish(fig, path)
 
 
-def mount_figure(results, path, t_from=5.0, marks=(46.9, 75.0), notes=()):
-    """Figure 4: tracking error, control signal and the error's amplitude spectrum (log scale, marked
-    frequencies), for each mount Result over ``t >= t_from``."""
-    from .metrics import amplitude_spectrum
-    from .metrics import ARCSEC
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9))
+def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=(46.9, 75.0), notes=()):
+    """Figure 4: tracking error and control signal, each beside a zoom on ``zoom`` (s) where the 46.9 rad/s
+    oscillation can be read, and the error's amplitude spectrum (log scale, ``marks`` in rad/s), for each mount
+    Result over ``t >= t_from``."""
+    from .metrics import ARCSEC, amplitude_spectrum
+    fig, ax = _time_figure([["e", "ez"], ["tau", "tauz"], ["S", "S"]], (11, 10.5))
+    _time_rows([(ax["e"], ax["ez"]), (ax["tau"], ax["tauz"])], results,
+               [("tracking error e [arcsec]", lambda r: r.e * ARCSEC), ("control signal tau [N m]", lambda r: r.tau)],
+               zoom, t_from)
+    spectrum, w_max, peak = ax["S"], 150.0, 0.0
     for r in results:
         k = r.t >= t_from
-        label = f"{r.observer} (omega_o={r.omega_o:g})"
-        axes[0].plot(r.t[k], r.e[k] * ARCSEC, lw=0.7, label=label)
-        axes[1].plot(r.t[k], r.tau[k], lw=0.7, label=label)
         w, A = amplitude_spectrum(r.t[k], r.e[k])
-        axes[2].semilogy(w, A * ARCSEC, lw=0.8, label=label)
+        spectrum.semilogy(w, A * ARCSEC, lw=0.8, **observer_style(r.observer))
+        peak = max(peak, float(np.max(A[w <= w_max])) * ARCSEC)
     for m in marks:
-        axes[2].axvline(m, color="0.4", ls="--", lw=0.8)
-        axes[2].text(m, 1.0, f" {m:g} rad/s", transform=axes[2].get_xaxis_transform(), va="top", fontsize=8)
-    axes[0].set_ylabel("tracking error e [arcsec]")
-    axes[1].set_ylabel("control signal tau [N m]")
-    for ax in axes[:2]:
-        ax.set_xlabel("t [s]")
-    axes[2].set_xlabel("angular frequency [rad/s]")
-    axes[2].set_ylabel("|E| [arcsec]")
-    axes[2].set_xlim(0, 150)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, ncol=3, loc="upper right")
+        spectrum.axvline(m, color="0.4", ls=":", lw=0.8)
+        spectrum.text(m, 1.0, f" {m:g} rad/s", transform=spectrum.get_xaxis_transform(), va="top", fontsize=8)
+    spectrum.set_xlim(0, w_max)
+    if peak > 0:  # else every run diverged and the panel is empty
+        spectrum.set_ylim(peak * 10.0**-SPECTRUM_DECADES, peak * 3)
+    spectrum.set_xlabel("angular frequency [rad/s]")
+    spectrum.set_ylabel("|E| [arcsec]")
+    spectrum.grid(alpha=0.3, which="both")
+    _legend(fig, ax["e"])
     title = "mount replay: tracking error, control signal and error spectrum"
     if notes:
         title += "\n" + "; ".join(notes)
-    axes[0].set_title(title, fontsize=9)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    fig.suptitle(title, fontsize=9)
+    return _finish(fig, path)
+
+
+def _cost_labels(scenario) -> tuple[str, str]:
+    """Axis labels of J_u and J_e: a linear scenario's costs are integrals over the run (:mod:`metrics`), the
+    mount's are means over its window, as its Table 3."""
+    from .scenarios import MountScenario, get_scenario
+    if isinstance(get_scenario(scenario), MountScenario):
+        return "J_u = mean of tau^2 [N^2 m^2]", "J_e = mean of |e| [rad]"
+    return "J_u = int tau^2 dt [N^2 m^2 s]", "J_e = int |e| dt [rad s]"
 
 
 def sweep_figure(rows, path, title=None):
     """The noise trade-off curves of a sweep: J_u and J_e against omega_o per observer (one curve per set of
-    overrides), the mean over seeds with a band from the least to the largest; runs without costs (unstable,
-    diverged) as crosses on the axis, where the curve breaks; runs that hit the torque limit ringed."""
+    overrides, told apart by its marker), the mean over seeds with a band from the least to the largest; runs
+    without costs (unstable, diverged) as crosses on the axis, where the curve breaks; runs that hit the torque
+    limit ringed."""
+    scenarios = sorted({r["scenario"] for r in rows})
     groups: dict = {}
     for r in rows:
-        groups.setdefault((r["observer"], tuple(sorted(r.get("overrides", {}).items()))), []).append(r)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
-    for (obs, sets), members in sorted(groups.items()):
-        label = obs + "".join(f", {k}={v}" for k, v in sets)
+        sets = tuple(sorted(r.get("overrides", {}).items()))
+        groups.setdefault((r["scenario"], r["observer"], sets), []).append(r)
+    order = {name: i for i, name in enumerate(OBSERVERS)}  # the legend in the paper's order, then the others
+    keys = sorted(groups, key=lambda g: (g[0], order.get(g[1], len(order)), g[1]))
+    markers = ".sv^Dp*h"
+    marker_of = {sets: markers[i % len(markers)] for i, sets in enumerate(dict.fromkeys(g[2] for g in keys))}
+    fig, axes = plt.subplots(2, 1, figsize=(9, 8), sharex=True, layout="constrained")
+    for scenario, obs, sets in keys:
+        members = groups[scenario, obs, sets]
+        label = (f"{scenario}: " if len(scenarios) > 1 else "") + obs + "".join(f", {k}={v}" for k, v in sets)
+        style = observer_style(obs)
         omegas = sorted({r["omega_o"] for r in members})  # with the failed points, where the curve breaks
-        color = None
         for ax, key in zip(axes, ("J_u", "J_e")):
             values = [[r[key] for r in members if r["omega_o"] == w and r.get(key) is not None] for w in omegas]
             if any(values):
                 mean, low, high = (np.array([f(v) if v else np.nan for v in values]) for f in (np.mean, min, max))
-                line, = ax.plot(omegas, mean, marker=".", lw=1.0, label=label, color=color)
-                color = line.get_color()
-                ax.fill_between(omegas, low, high, alpha=0.2, color=color, lw=0)
+                ax.plot(omegas, mean, marker=marker_of[sets], ms=4, lw=1.0, label=label, **style)
+                ax.fill_between(omegas, low, high, alpha=0.2, color=style["color"], lw=0)
                 saturated = [i for i, w in enumerate(omegas)  # mount runs in a limit cycle at the torque limit
                              if any(r.get("saturated") for r in members if r["omega_o"] == w)]
-                ax.plot(np.array(omegas)[saturated], mean[saturated], "o", mfc="none", ms=8, color=color)
+                ax.plot(np.array(omegas)[saturated], mean[saturated], "o", mfc="none", ms=8, color=style["color"])
             bad = sorted({r["omega_o"] for r in members if r.get("J_e") is None})
             if bad:
-                ax.plot(bad, np.zeros(len(bad)), "x", color=color or "k", ms=5,
+                ax.plot(bad, np.zeros(len(bad)), "x", color=style["color"], ms=5,
                         transform=ax.get_xaxis_transform(), clip_on=False)
-    for ax, label in zip(axes, ("J_u (control effort)", "J_e (tracking error)")):
+    labels = [_cost_labels(s) for s in scenarios]
+    for i, ax in enumerate(axes):
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_ylabel(label)
+        ax.set_ylabel(" | ".join(sorted({pair[i] for pair in labels})))
         ax.grid(alpha=0.3, which="both")
     axes[1].set_xlabel("observer bandwidth omega_o [rad/s]")
-    axes[0].legend(fontsize=7, ncol=2)
-    axes[0].set_title(title or "sweep: mean over seeds, band from least to largest; x: no costs (unstable)",
-                      fontsize=9)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    _legend(fig, axes[0])
+    fig.suptitle(title or f"{', '.join(scenarios)}: J_u and J_e against omega_o; mean over seeds, band from least "
+                          "to largest; x: no costs (unstable, diverged); o: torque saturated", fontsize=9)
+    return _finish(fig, path)
 
 
 def _marks(scn) -> dict:
@@ -127,43 +187,45 @@ def _marks(scn) -> dict:
     return {w: f"{', '.join(names)} {w:g}" for w, names in marks.items()}
 
 
-def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | None = None) -> dict:
+def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | None = None):
     """Magnitude and phase of w -> f_hat, w -> tau and tau* -> e for every observer (paper omega_o), with
-    omega_r (and for the mount the disturbance and the flexible mode) marked; writes a PNG at ``path`` and
-    returns ``{observer: h2_held(w -> tau)}``."""
-    from .frequency import CHANNELS, UNITS, freqresp, h2_held, loop_lti, omega_grid
+    omega_r (and for the mount the disturbance and the flexible mode) marked; by default from 0.1 rad/s up to
+    1e4 rad/s or the model's ``omega_max``, whichever is lower."""
+    from .frequency import CHANNELS, UNITS, freqresp, loop_lti, omega_grid
     from .scenarios import MountScenario, get_scenario
-    w = omega_grid(np.logspace(-1, 4, 600) if omegas is None else omegas)
     scn = get_scenario(scenario, overrides)
-    fig, axes = plt.subplots(len(CHANNELS), 2, figsize=(12, 10), sharex=True)
-    norms = {}
-    for name in observers or OBSERVERS:
-        lti = loop_lti(scn, name)
-        norms[name] = h2_held(lti)
+    names = observers or OBSERVERS
+    ltis = [loop_lti(scn, name) for name in names]
+    top = min(1e4, min(lti.omega_max for lti in ltis))
+    w = omega_grid(np.logspace(-1, np.log10(top), 600) if omegas is None else omegas)
+    fig, axes = plt.subplots(len(CHANNELS), 2, figsize=(12, 10.5), sharex=True, layout="constrained")
+    for name, lti in zip(names, ltis):
         G = freqresp(lti, w)
-        label = f"{name} (omega_o={lti.omega_o:g})"
+        style = observer_style(name)
         for row, (inp, out) in zip(axes, CHANNELS):
             g = G[:, lti.outputs.index(out), lti.inputs.index(inp)]
             with np.errstate(divide="ignore"):  # an exact zero (RESO's notch on a grid point) plots as a gap
-                row[0].semilogx(w, 20 * np.log10(np.abs(g)), lw=0.9, label=label)
-            row[1].semilogx(w, np.degrees(np.unwrap(np.angle(g))), lw=0.9, label=label)
+                row[0].semilogx(w, 20 * np.log10(np.abs(g)), lw=0.9, label=_label(lti), **style)
+            row[1].semilogx(w, np.degrees(np.unwrap(np.angle(g))), lw=0.9, **style)
     for row, channel in zip(axes, CHANNELS):
         row[0].set_ylabel(f"|{channel[0]} -> {channel[1]}| [dB, {UNITS[channel]}]")
         row[1].set_ylabel(f"phase {channel[0]} -> {channel[1]} [deg]")
         for ax in row:
-            for m, text in _marks(scn).items():
-                ax.axvline(m, color="0.4", ls="--", lw=0.8)
-                ax.text(m, 0.98, f" {text}", transform=ax.get_xaxis_transform(), va="top", fontsize=7,
-                        rotation=90)
+            for m in _marks(scn):
+                ax.axvline(m, color="0.4", ls=":", lw=0.8)
+            ax.set_xlim(w[0], w[-1])
             ax.grid(alpha=0.3, which="both")
+    for m, text in _marks(scn).items():  # named once, above the top row, clear of the curves
+        for ax in axes[0]:
+            ax.text(m, 1.01, text, transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7,
+                    rotation=30)
     for ax in axes[-1]:
         ax.set_xlabel("angular frequency [rad/s]")
-    axes[0, 0].legend(fontsize=7, loc="upper left")
-    model = ("rigid axis (J=J_hat, viscous s2), continuous: valid well below pi/Ts; the flexible mode is not "
-             "modelled" if isinstance(scn, MountScenario) else "linear plant, continuous")
+    _legend(fig, axes[0, 0])
+    if isinstance(scn, MountScenario):
+        model = (f"rigid axis (J=J_hat, viscous s2), continuous: valid well below pi/Ts,\nup to omega_max = "
+                 f"pi/(10 Ts) = {ltis[0].omega_max:.0f} rad/s; the flexible mode is not modelled")
+    else:
+        model = "linear plant, continuous"
     fig.suptitle(f"{scn.name}: regulated closed loop, controller on; {model}", fontsize=9)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return norms
+    return _finish(fig, path)

@@ -3,6 +3,7 @@ properties (disturbance rejection, RESO's notch, the kp feed-through) and the he
 brute-force integral and the closed-form expected costs."""
 import dataclasses
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -129,11 +130,27 @@ def test_h2_table_rows():
 @pytest.mark.parametrize("scenario", ["sim-clean", "mount"])
 def test_bode_figure_writes_png(tmp_path, scenario):
     path = tmp_path / f"bode-{scenario}.png"
-    norms = bode_figure(scenario, str(path), omegas=np.logspace(-1, 4, 200))
+    assert bode_figure(scenario, str(path), omegas=np.logspace(-1, 4, 200)) == str(path)
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
-    assert list(norms) == list(OBSERVERS)
-    assert all(math.isfinite(v) and v > 0 for v in norms.values())
+
+
+@pytest.mark.parametrize("scenario, obs", [("sim-noisy", "eso3"), ("sim-clean", "am-reso"), ("mount", "reso"),
+                                           ("mount", "am-eso5")])
+def test_to_control_has_the_same_frequency_response(scenario, obs):
+    pytest.importorskip("control")
+    lti = loop_lti(scenario, obs)
+    ss = lti.to_control()
+    assert ss.input_labels == ["w", "tau_star"] and ss.output_labels == ["f_hat", "tau", "e"]
+    assert ss.isctime(strict=True)
+    w = np.array([0.3, 7.0, 120.0, 2000.0])  # clear of the notches at omega_r, where both are rounding noise
+    np.testing.assert_allclose(np.moveaxis(ss(1j * w), -1, 0), freqresp(lti, w), rtol=1e-9, atol=0)
+
+
+def test_to_control_without_python_control_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "control", None)  # what import sees when the package is not installed
+    with pytest.raises(ImportError, match=r"pip install 'adrc-mj\[control\]'"):
+        loop_lti("sim-clean", "eso3").to_control()
 
 
 def test_bad_input():
