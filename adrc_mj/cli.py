@@ -187,6 +187,9 @@ def cmd_table(args):
     elif not mount:
         print("\ncosts integrated by Simpson's rule on a grid refined to each loop's fastest mode, step "
               + ", ".join(f"{r['observer']} {r['cost_dt'] * 1e3:.3g} ms" for r in rows))
+    failed = [r["observer"] for r in rows if r.get("status", "ok").startswith("error")]
+    if failed:  # every row is printed, but a table with rows that could not be computed is not a success
+        raise RuntimeError(f"Table {args.number}: no result for {', '.join(failed)} (see the status column)")
 
 
 def _override_grid(pairs):

@@ -125,6 +125,19 @@ class Schedule:
     holds: np.ndarray
 
 
+def check_request(scn: LinearScenario, n_seeds: int, seconds_per_sample: float = 1e-8,
+                  bytes_per_sample: float = 0.0) -> None:
+    """Refuse a run out of proportion (a huge T, a tiny dt) before anything is allocated or run: ValueError
+    naming T, dt and the estimate (:func:`validation.check_time`, :func:`validation.check_budget`). The costs
+    per output sample are lower bounds, so that only the surely too large is refused."""
+    from .validation import check_budget, check_time
+
+    n = scn.T / scn.dt * n_seeds
+    what = f"T={scn.T:g}, dt={scn.dt:g} with {n_seeds} seed(s) ({n:.3g} output samples)"
+    check_time(what, n, seconds_per_sample)
+    check_budget(what, n, bytes_per_sample)
+
+
 def schedule(scn: LinearScenario, loop: ClosedLoop) -> Schedule:
     dt, ix = scn.dt, loop.index
     N = _grid_index(scn.T, dt, "T")

@@ -86,12 +86,7 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
         sig = {k: np.column_stack([r[1][k] for r in runs]) for k in runs[0][1]}
         c = {k: np.array([r[2][k] for r in runs]) for k in replay.COSTS}
     else:
-        from .validation import check_budget, check_time
-        n = scn.T / scn.dt * len(seeds)  # output samples: refused before anything is allocated or run
-        what = f"T={scn.T:g}, dt={scn.dt:g} with {len(seeds)} seed(s) ({n:.3g} output samples)"
-        check_time(what, n, 1e-8)  # a lower bound per sample: only the surely too long is refused
-        if trace:
-            check_budget(what, n, 8 * 8)  # eight signals of float64
+        linear.check_request(scn, len(seeds), bytes_per_sample=8 * 8 if trace else 0)  # eight float64 signals
         obs = make_observer(observer, omega_o, omega_r=scn.observer.omega_r)
         with linear.one_blas_thread():
             run = linear.propagate(scn, obs, seeds)

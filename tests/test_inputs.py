@@ -322,5 +322,26 @@ def test_cli_refuses_unbounded_requests_with_the_value_and_the_limit(tmp_path, c
 @pytest.mark.parametrize("overrides", [{"T": 1e9}, {"dt": 1e-12}])
 def test_a_linear_run_out_of_proportion_is_refused_before_it_starts(overrides):
     from adrc_mj import simulate
+    from adrc_mj.expectation import expected_costs
+    from adrc_mj.tuning import tune
     with pytest.raises(ValueError, match="output samples.*not allowed"):
         simulate("sim-clean", "eso3", overrides=overrides)
+    with pytest.raises(ValueError, match="output samples.*not allowed"):  # table --expected, tune --minimize
+        expected_costs("sim-noisy", "eso3", overrides=overrides)
+    with pytest.raises(ValueError, match="output samples.*not allowed"):  # table --tune
+        tune("eso3", "sim-clean", overrides=overrides)
+
+
+def test_expected_costs_refuse_a_run_whose_covariances_exceed_the_memory_limit():
+    from adrc_mj.expectation import expected_costs
+    # 2e7 samples: quick by the time bound, but 5-11 GB of per-chunk covariances
+    with pytest.raises(ValueError, match=r"T=20000, dt=0.001 .* needs about 4.66 GiB of memory"):
+        expected_costs("sim-noisy", "eso3", overrides={"T": 2e4})
+
+
+@pytest.mark.parametrize("override", ["T=1e9", "mount.disturbance.amplitude=1e300"])
+def test_table3_with_rows_that_could_not_be_computed_exits_nonzero(capsys, override):
+    from adrc_mj.cli import main
+    assert main(["table", "3", "--set", override]) == 2
+    out, err = capsys.readouterr()
+    assert out.count("| error: ") == 6 and "Table 3: no result for eso3, eso5, reso" in err
