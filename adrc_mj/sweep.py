@@ -150,7 +150,7 @@ def evaluate(scenario, observer: str, omega_o: float, overrides: dict | None = N
     from .simulation import simulate
     row = {"observer": observer, "omega_o": float(omega_o)}
     try:
-        row.update(simulate(scenario, observer, omega_o, overrides, seeds=seeds).summary())
+        row.update(simulate(scenario, observer, omega_o, overrides, seeds=seeds, trace=False).summary())
     except Unstable as err:
         row["status"] = "observer unstable" if str(err).startswith("observer") else "loop unstable"
         return row
