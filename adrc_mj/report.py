@@ -126,6 +126,7 @@ def _quiet(func, **kwargs):
 
 
 def _paper_table(number):
+    """Table ``number`` as ``adrc-mj table N`` prints it: its title the caption, its closing lines notes below."""
     from .cli import cmd_table
     text = _quiet(cmd_table, number=number, tune=False, expected=False, model=None, set=None, seeds=None,
                   json=False)
@@ -208,9 +209,9 @@ def _write_atomic(path, text):
         raise
 
 
-def build_report(out, quick=False, log=sys.stderr) -> dict:
-    """Write ``out/index.html`` (``out`` is made if missing); progress lines on ``log``. ``quick``: 2 s of video
-    instead of 10. Returns ``path``, ``bytes`` and ``wall_s``."""
+def build_report(out, quick=False, log=None) -> dict:
+    """Write ``out/index.html`` (``out`` is made if missing), with progress lines on ``log`` (default: stderr).
+    ``quick``: 2 s of video instead of 10. Returns ``path``, ``bytes`` and ``wall_s``."""
     from .cli import cmd_plot
     from .plots import bode_figure
     from .video import render_video
@@ -225,7 +226,7 @@ def build_report(out, quick=False, log=sys.stderr) -> dict:
     t0 = time.perf_counter()
 
     def step(what):
-        print(f"report: {what} ({time.perf_counter() - t0:.0f} s so far)", file=log, flush=True)
+        print(f"report: {what} ({time.perf_counter() - t0:.0f} s so far)", file=log or sys.stderr, flush=True)
 
     tables = []
     for number in (1, 2, 3):
