@@ -98,3 +98,27 @@ def test_expected_costs_refuse_the_mount_and_bad_observers():
         expected_costs("mount", "reso", 80.0)
     with pytest.raises(ValueError, match="eso9x"):
         expected_costs("sim-noisy", "eso9x", 80.0)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.7, -1.9])
+def test_mehler_terms_of_the_absolute_value_are_the_exact_covariance_to_second_order(mu):
+    """Cov(|x|, |y|) of two N(mu, s^2) samples with covariance C is a^2 C + b^2 C^2 + O(C^3) (module doc):
+    the exact covariance, by one quadrature over x of |x| E[|y| | x], isolates each term."""
+    from scipy.integrate import quad
+    from scipy.special import erf
+
+    from adrc_mj.expectation import _expected
+
+    def folded(m, s):  # E|y| for y ~ N(m, s^2)
+        return s * np.sqrt(2 / np.pi) * np.exp(-m**2 / (2 * s**2)) + m * erf(m / (np.sqrt(2) * s))
+
+    s, rho = 1.3, 0.04
+    C = rho * s**2
+    g, a, b = (v[0, 0] for v in _expected(np.full((4, 1), mu), np.full((4, 1), s**2)))  # row 0: J_e, |x|
+    assert g == pytest.approx(folded(mu, s), rel=1e-12)
+    joint = quad(lambda x: abs(x) * folded(mu + rho * (x - mu), s * np.sqrt(1 - rho**2))
+                 * np.exp(-(x - mu)**2 / (2 * s**2)) / (s * np.sqrt(2 * np.pi)), -np.inf, np.inf,
+                 epsabs=1e-13, epsrel=1e-13)[0]
+    cov = joint - g**2
+    assert cov == pytest.approx(a**2 * C + b**2 * C**2, rel=2e-3)
+    assert cov - a**2 * C == pytest.approx(b**2 * C**2, rel=0.05)  # the second-order term alone
