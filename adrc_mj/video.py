@@ -16,8 +16,8 @@ only)``. The overlay numbers (time, azimuth angle, tracking error) are the true,
 picks its GL backend then): headless, and on a machine without a GPU EGL runs on Mesa's llvmpipe. It needs, on
 Debian/Ubuntu, ``libegl1 libopengl0 libegl-mesa0 libgl1-mesa-dri``.
 
-**Render cost.** The default ``quality="medium"`` (1024 px shadow map, no multisampling, no reflections, see
-:data:`QUALITIES`) keeps a 640x480 frame at about 30-40 ms on a 2-core CPU with Mesa llvmpipe;
+**Render cost.** The default ``quality="medium"`` (512 px shadow map, no multisampling, no reflections, see
+:data:`QUALITIES`) keeps a 640x480 frame under 50 ms on a 2-core CPU with Mesa llvmpipe;
 ``scripts/bench_render.py`` measures every size, camera layout and preset.
 
 Example::
@@ -54,7 +54,7 @@ CAMERAS = ("fixed", "track", "both")
 #: scene as authored: 4096 px shadows, 4x multisampling, floor reflection). ``scripts/bench_render.py`` measures.
 QUALITIES = {
     "low": dict(shadowsize=0, offsamples=4, reflection=False),
-    "medium": dict(shadowsize=1024, offsamples=0, reflection=False),
+    "medium": dict(shadowsize=512, offsamples=0, reflection=False),  # 1024 px: 20 % slower, the same look
     "high": dict(shadowsize=4096, offsamples=4, reflection=True),
 }
 #: Debian/Ubuntu packages that headless EGL rendering needs (Mesa llvmpipe when there is no GPU).
