@@ -15,6 +15,7 @@ import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.colors import to_hex  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from .observers import OBSERVERS, parse_name  # noqa: E402
@@ -39,10 +40,14 @@ def _label(r) -> str:
 
 
 def _legend(fig, ax):
-    """The figure's one legend, below all its axes, with the labelled lines of ``ax``: the paper's six in one
-    row."""
+    """The figure's one legend, below all its axes, with the labelled lines of ``ax``: a column per hue, so that
+    a structure's Luenberger observer stands above its AM counterpart."""
     handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=max(1, min(len(labels), 6)), fontsize=8, frameon=False)
+    hues = list(dict.fromkeys(to_hex(h.get_color()) for h in handles))
+    entries = sorted(zip(handles, labels), key=lambda e: (hues.index(to_hex(e[0].get_color())),
+                                                          e[0].get_linestyle() != "-"))
+    if entries:  # none where every mount run diverged
+        fig.legend(*zip(*entries), loc="outside lower center", ncol=min(len(hues), 6), fontsize=8, frameon=False)
 
 
 def _finish(fig, path):

@@ -22,7 +22,7 @@ def _results(omega, scale):
     that leaves the spectrum a floor many decades down."""
     t = np.arange(0, 20, 1e-3)
     noise = np.random.default_rng(0).normal(size=t.size)
-    return [SimpleNamespace(observer=o, omega_o=10.0 * (i + 1), t=t,
+    return [SimpleNamespace(observer=o, omega_o=1000.0 / 7 * (i + 1), t=t,  # labels as long as the paper's
                             e=scale * ((1 + i / 6) * np.sin(omega * t + i) + 1e-9 * noise),
                             tau=np.cos(omega * t + i))
             for i, o in enumerate(OBSERVERS)]
@@ -61,14 +61,22 @@ def _legend_styles(fig):
 def test_each_observer_has_one_style_in_every_figure(figures):
     styles = {name: _legend_styles(fig) for name, fig in figures.items()}
     first = styles["sim"]
-    assert list(first) == list(OBSERVERS)
+    assert sorted(first) == sorted(OBSERVERS)
     assert len(set(first.values())) == len(OBSERVERS)  # six looks, none shared
     for name, fig in figures.items():
         assert styles[name] == first, name
-        for ax in fig.axes:  # each panel draws the observers' curves in the legend's order and styles
+        for ax in fig.axes:  # each panel draws the observers' curves in their order, in the legend's styles
             drawn = [_style(line) for line in ax.get_lines()
                      if line.get_linestyle() != "None" and to_hex(line.get_color()) != MARK]
-            assert drawn == list(first.values()), (name, ax.get_ylabel(), ax.get_title())
+            assert drawn == [first[o] for o in OBSERVERS], (name, ax.get_ylabel(), ax.get_title())
+
+
+def test_legend_puts_each_luenberger_observer_above_its_am_counterpart(figures):
+    (legend,) = figures["sim"].legends
+    at = {t.get_text().split()[0]: t.get_window_extent() for t in legend.get_texts()}
+    for luenberger in ("eso3", "eso5", "reso"):
+        above, below = at[luenberger], at["am-" + luenberger]
+        assert above.x0 == pytest.approx(below.x0) and above.y0 > below.y1
 
 
 def _overlap(a: Bbox, b: Bbox) -> bool:
@@ -80,6 +88,7 @@ def test_legends_sit_outside_every_axes(figures):
     for name, fig in figures.items():
         assert all(ax.get_legend() is None for ax in fig.axes), name
         box = fig.legends[0].get_window_extent()
+        assert fig.bbox.containsx(box.x0) and fig.bbox.containsx(box.x1) and box.y0 >= 0, name  # not cut off
         for ax in fig.axes:  # the axes with their tick labels and axis labels
             assert not _overlap(box, ax.get_tightbbox()), (name, ax.get_ylabel())
 
