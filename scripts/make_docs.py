@@ -167,7 +167,7 @@ def run(command: str | None, code: str | None, bin_dir: Path, real_docs: bool) -
 
 def render(block: Block, out: str) -> list[str]:
     """The block's new inner lines."""
-    out = out.rstrip("\n")
+    out = "\n".join(line.rstrip() for line in out.rstrip("\n").split("\n"))  # editors strip trailing blanks
     if block.code is None:
         return ["```", f"$ {block.text}", *out.splitlines(), "```"]
     return ["```python", *block.code.rstrip("\n").splitlines(), "```", "", "```text", *out.splitlines(), "```"]
