@@ -55,8 +55,10 @@ def _register_envs():
     import gymnasium
 
     if "adrc_mj/TelescopeMount-v0" not in gymnasium.registry:
+        # max_episode_steps: the mount scenario's T / Ts (20 s / 1 ms), written out so that registering loads
+        # no scenario; the TimeLimit it adds then ends an episode where the env's own truncation does
         gymnasium.register(id="adrc_mj/TelescopeMount-v0", entry_point="adrc_mj.envs:make_telescope_mount",
-                           vector_entry_point="adrc_mj.envs:TelescopeMountVectorEnv")
+                           vector_entry_point="adrc_mj.envs:TelescopeMountVectorEnv", max_episode_steps=20_000)
 
 
 _register_envs()

@@ -349,6 +349,15 @@ def cmd_video(args):
           f"render {info['ms_per_frame']:.1f} ms/frame, {info['wall_s']:.1f} s in all")
 
 
+def cmd_view(args):
+    from .viewer import view
+    info = view(observer=args.observer, omega_o=args.omega_o, seconds=args.seconds, exaggerate=args.exaggerate,
+                overrides=_overrides(args.set), seed=args.seed)
+    end = "window closed" if info["closed"] else "end of the run"
+    print(f"{end} at t = {info['t']:.3f} s ({info['wall_s']:.1f} s of wall time): J_e = {info['J_e_arcsec']:.4f} "
+          f"arcsec, J_u = {info['J_u']:.4g} N^2 m^2 so far")
+
+
 def cmd_report(args):
     from .report import build_report
     info = build_report(args.out, quick=args.quick)
@@ -518,6 +527,16 @@ def main(argv=None):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
     p.set_defaults(func=cmd_video)
+
+    p = sub.add_parser("view", help="the mount replay in an interactive window, in real time (needs a display)")
+    p.add_argument("--observer", default="reso", help=_OBSERVER_HELP)
+    p.add_argument("--omega-o", type=float, default=None, help="observer bandwidth [rad/s] (default: Table 3's)")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="simulated seconds, > 0 (default: the scenario's T); closing the window ends sooner")
+    p.add_argument("--exaggerate", type=float, default=1000.0, help="azimuth motion scale, for the view only")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("report", help="one self-contained HTML page: Tables 1-3 beside the paper's, the figures, "
                        "the video, the mount's parameters and the versions")

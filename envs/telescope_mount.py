@@ -19,11 +19,23 @@ def _overrides(kwargs: dict) -> dict:
     return {key.replace("__", "."): value for key, value in kwargs.items()}
 
 
+def cost_window(scn, overrides: dict) -> dict:
+    """``overrides`` (dotted keys for ``scn``) under the env's rule for the cost window: ``T`` given without
+    ``t_from`` and no later than ``scn.t_from`` (5 s) puts ``t_from`` at ``T / 2``, the costs of the episode's
+    second half; otherwise ``t_from`` stays, and the costs are the replay's (``adrc_mj.simulate``) for that ``T``."""
+    if "T" not in overrides or "t_from" in overrides:
+        return overrides
+    T = with_overrides(scn, {"T": overrides["T"], "t_from": 0.0}).T  # parsed and checked as the scenario does
+    return {**overrides, "t_from": T / 2} if T <= scn.t_from else overrides
+
+
 def env_scenario(scenario, overrides, kwargs, torque_limit, both_axes) -> MountScenario:
-    """The scenario an env runs: ``scenario`` with the dotted ``overrides`` and the ``make`` keywords, its torque
-    limit ``torque_limit`` where it has none, and the elevation hold off with ``both_axes``."""
+    """The scenario an env runs: ``scenario`` with the dotted ``overrides`` and the ``make`` keywords (the cost
+    window by :func:`cost_window`), its torque limit ``torque_limit`` where it has none, and the elevation hold off
+    with ``both_axes``."""
     check_number("torque_limit", torque_limit, 0, strict=True)
-    scn = get_scenario(scenario, {**(overrides or {}), **_overrides(kwargs)})
+    base = get_scenario(scenario)
+    scn = with_overrides(base, cost_window(base, {**(overrides or {}), **_overrides(kwargs)}))
     if not isinstance(scn, MountScenario):
         raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
     if math.isinf(scn.mount.torque_limit):
@@ -54,33 +66,56 @@ class TelescopeMountEnv(MujocoEnv):
 
     **Episode end**: truncated when ``t`` reaches the scenario's ``T``; terminated if ``|e|`` exceeds the
     divergence limit (10x the reference amplitude), with ``info["diverged"] = True``, or if MuJoCo warned and reset
-    the simulation, with ``info["failure"]`` saying why (and a ``RuntimeWarning``).
+    the simulation, with ``info["failure"]`` saying why (and a ``RuntimeWarning``). ``T`` given without
+    ``t_from`` (in ``make`` or ``reset`` options) and no later than the scenario's ``t_from`` (5 s) moves the cost
+    window to the episode's second half, ``t_from = T / 2``; a longer ``T`` keeps ``t_from``, as the replay does.
+    ``gym.make`` adds gymnasium's ``TimeLimit`` at the registered ``max_episode_steps`` = 20000, the default
+    ``T / Ts``: the same step as the env's own truncation by default and never before it for ``T <= 20`` s; a
+    longer ``T`` through ``gym.make`` needs ``max_episode_steps=round(T / Ts)`` (or -1) as well, as gymnasium
+    cannot hand ``make``'s ``max_episode_steps`` to the env.
 
     **info**: ``t``, ``e`` (true error, rad), ``q`` (true motor angle), ``q_load`` (true tube azimuth, past the
     flexible joint), ``tau_applied``, ``tau_friction``,
     ``tau_disturbance`` (N m, means over the step), and the running Table 3 costs over ``t > t_from``: ``J_e``
     (mean |e|, rad), ``J_e_arcsec``, ``J_u`` (mean tau^2), ``J_e_int``, ``J_u_int`` (the integrals), and
-    ``saturated``, the fraction of steps so far whose azimuth command exceeded the torque limit.
+    ``saturated``, the fraction of steps so far whose azimuth command exceeded the torque limit. ``reset()``'s
+    info has the same keys at ``t = 0`` (torques and costs 0, ``diverged`` False).
 
     **Arguments**: ``scenario`` (``"mount"`` or a :class:`MountScenario`), ``overrides`` (dotted keys, as
     ``adrc-mj --set``), any scenario parameter as a keyword with ``__`` for the dots (``friction_scale=1.2``,
     ``mount__encoder__noise_std=5e-8``, ``mount__encoder__delay=True``, ``mount__tau_i=3e-4``, ``T=10``),
     ``torque_limit`` (N m, used when the scenario's ``mount.torque_limit`` is infinite), ``both_axes``,
-    ``render_mode`` (``"rgb_array"`` or ``"depth_array"``), ``width``, ``height``, ``camera_name``
-    (``"fixed"`` or ``"track"``). ``reset(options={...})`` takes dotted override keys for that episode
-    (on top of the ``make`` arguments; the control period cannot change).
+    ``render_mode`` (``"rgb_array"`` or ``"depth_array"`` off-screen, or ``"human"``), ``width``, ``height``,
+    ``camera_name`` (``"fixed"`` or ``"track"``), ``viewer`` (``"human"`` only: an
+    :class:`adrc_mj.viewer.MountViewer`, for its exaggeration and the controller its overlay names; default
+    ``MountViewer()``). ``reset(options={...})`` takes dotted override keys for that episode (on top of the
+    ``make`` arguments; the control period cannot change).
+
+    **Human rendering**: every ``step`` (and ``reset``) hands the state to MuJoCo's passive viewer in a window,
+    which is synced 30 times per second of simulated time and paced to the wall clock, with the azimuth motion
+    exaggerated x1000 and the video's overlay (:mod:`adrc_mj.viewer`); ``close()`` closes the window. It needs a
+    display (a RuntimeError says so). ``metadata["render_fps"]`` stays ``1 / dt``, as gymnasium's MuJoCo envs
+    require.
 
     **Version history**: v0, first release.
     """
 
-    metadata = {"render_modes": ["rgb_array", "depth_array"]}
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"]}
 
     def __init__(self, scenario="mount", overrides: dict | None = None, torque_limit: float = TORQUE_LIMIT,
                  both_axes: bool = False, render_mode: str | None = None, width: int = 640, height: int = 480,
-                 camera_name: str = "fixed", **kwargs):
+                 camera_name: str = "fixed", viewer=None, **kwargs):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not allowed: one of "
-                             f"{self.metadata['render_modes']} or None (headless: no 'human' mode)")
+                             f"{self.metadata['render_modes']} or None")
+        if viewer is not None and render_mode != "human":
+            raise ValueError(f"viewer={viewer!r} is not allowed with render_mode={render_mode!r}: "
+                             f"only with render_mode='human'")
+        if render_mode == "human" and viewer is None:
+            from adrc_mj.viewer import MountViewer
+
+            viewer = MountViewer()
+        self._viewer = viewer
         scn = env_scenario(scenario, overrides, kwargs, torque_limit, both_axes)
         self.scenario = self._base = scn
         self.both_axes = bool(both_axes)
@@ -117,25 +152,51 @@ class TelescopeMountEnv(MujocoEnv):
         self.engine = MountEngine([scn], model=self.model, datas=[self.data])
         self._steps = int(round(scn.T / scn.mount.Ts))
         self._cmd, self._cmd_el = np.zeros(1), np.full(1, np.nan)
+        self._needs_reset = True
 
     def reset_model(self):
         self.engine.reset(seeds=[int(self.np_random.integers(2**63))])
+        self._needs_reset = False
         return self._get_obs()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options={options!r} is not allowed: a dict of dotted override keys")
-        scn = with_overrides(self._base, options) if options else self._base
+        scn = with_overrides(self._base, cost_window(self._base, options)) if options else self._base
         if scn.mount.Ts != self._base.mount.Ts:
             raise ValueError(f"mount.Ts cannot change at reset (the env's dt is {self.dt} s); make a new env")
         if scn is not self.scenario:
             self.scenario = scn
             self._make_mount(scn)
-        obs, info = super().reset(seed=seed, options=options)
-        return obs, {"t": 0.0, "e": float(self.engine.S[0, self._e.S_E])}
+        obs, _ = super().reset(seed=seed, options=options)
+        return obs, self._info()
 
     def _get_obs(self) -> np.ndarray:
         return self.engine.observation(self.both_axes)[0].copy()
+
+    def _info(self) -> dict:
+        eng, E = self.engine, self._e
+        S = eng.S[0]
+        status = int(S[E.S_STATUS])
+        info = {"t": float(S[E.S_K]) * eng.Ts, "e": float(S[E.S_E]), "q": float(S[E.S_Q]),
+                "q_load": float(S[E.S_Q_LOAD]), "tau_applied": float(S[E.S_TAU_APPLIED]),
+                "tau_friction": float(S[E.S_TAU_FR]), "tau_disturbance": float(S[E.S_TAU_D]),
+                **{k: float(v[0]) for k, v in eng.costs().items()}, "diverged": status == E.DIVERGED}
+        if status == E.FAILED:
+            info["failure"] = eng.failure(0)
+        return info
+
+    def render(self):
+        if self.render_mode != "human":
+            return super().render()
+        S = self.engine.S[0]
+        self._viewer.show(self.model, self.data, float(S[self._e.S_K]) * self.engine.Ts, float(S[self._e.S_E]))
+        return None
+
+    def close(self):
+        if self._viewer is not None:
+            self._viewer.close()
+        super().close()
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
@@ -145,19 +206,17 @@ class TelescopeMountEnv(MujocoEnv):
         if not np.isfinite(a).all():
             raise ValueError(f"action {action!r} is not allowed: it must be finite")
         eng, E = self.engine, self._e
+        if self._needs_reset:
+            raise RuntimeError("step() before reset(): call reset() first")
         if eng.S[0, E.S_STATUS] != E.OK:
             raise RuntimeError(f"step() after the episode ended ({eng.failure(0)}): call reset()")
         self._cmd[0] = a[0] * self.torque_limit
         if self.both_axes:
             self._cmd_el[0] = a[1] * self.torque_limit
         eng.step(self._cmd, self._cmd_el)
+        if self.render_mode == "human":
+            self.render()
+        info = self._info()
         S = eng.S[0]
-        status = int(S[E.S_STATUS])
-        e = float(S[E.S_E])
-        info = {"t": float(S[E.S_K]) * eng.Ts, "e": e, "q": float(S[E.S_Q]), "q_load": float(S[E.S_Q_LOAD]),
-                "tau_applied": float(S[E.S_TAU_APPLIED]), "tau_friction": float(S[E.S_TAU_FR]),
-                "tau_disturbance": float(S[E.S_TAU_D]), **{k: float(v[0]) for k, v in eng.costs().items()},
-                "diverged": status == E.DIVERGED}
-        if status == E.FAILED:
-            info["failure"] = eng.failure(0)
-        return self._get_obs(), -abs(e) * ARCSEC, status != E.OK, bool(S[E.S_K] >= self._steps), info
+        return (self._get_obs(), -abs(info["e"]) * ARCSEC, int(S[E.S_STATUS]) != E.OK,
+                bool(S[E.S_K] >= self._steps), info)

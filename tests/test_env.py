@@ -7,10 +7,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 import adrc_mj  # noqa: F401  (registers the env, sets MUJOCO_GL=egl when unset)
 from adrc_mj import ADRCPolicy, simulate
 from adrc_mj.envs import TelescopeMountEnv
+from adrc_mj.scenarios import MountScenario
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 
@@ -18,10 +20,17 @@ ENV_ID = "adrc_mj/TelescopeMount-v0"
 # the observation is unbounded, as in gymnasium's own MuJoCo envs: the checker's warning about it is expected
 @pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")
 def test_check_env_passes():
-    env = gym.make(ENV_ID, render_mode="rgb_array", T=6.0).unwrapped  # made: the checker also tries depth_array
-    check_env(env, skip_render_check=False)
+    # the checker's render check makes the env in every render mode, "human" too, which needs a display: that
+    # check runs in tests/test_viewer.py under Xvfb; here the off-screen modes get the same render check
+    env = gym.make(ENV_ID, render_mode="rgb_array", T=6.0).unwrapped
+    check_env(env, skip_render_check=True)
+    for mode in ("rgb_array", "depth_array"):
+        made = gym.make(ENV_ID, render_mode=mode).unwrapped
+        made.reset(seed=0)
+        env_render_passive_checker(made)
+        made.close()
     assert env.metadata["render_fps"] == round(1 / env.dt) == 1000
-    assert "human" not in env.metadata["render_modes"]
+    assert env.metadata["render_modes"] == ["human", "rgb_array", "depth_array"]
 
 
 def test_render_rgb_and_depth_off_screen():
@@ -118,7 +127,8 @@ def test_compare_script_prints_table3_identical_to_the_cli(tmp_path):
 
 
 @pytest.mark.parametrize("kwargs, word", [
-    ({"render_mode": "human"}, "render_mode"),
+    ({"render_mode": "ascii"}, "render_mode='ascii' is not allowed: one of"),
+    ({"viewer": object()}, "only with render_mode='human'"),
     ({"torque_limit": -1.0}, "torque_limit"),
     ({"friction_scale": -0.5}, "friction_scale"),
     ({"mount__encoder__bits": 0}, "bits"),
@@ -149,8 +159,67 @@ def test_residual_policy_example_runs_and_changes_the_result(tmp_path):
     assert boosted != plain and 0 < boosted < 10 * plain  # the residual acts, and the loop still tracks
 
 
-def test_gym_make_refuses_human_rendering_and_unknown_cameras():
-    with pytest.raises(ValueError, match="render_mode='human' is not allowed"):
-        gym.make(ENV_ID, render_mode="human")
+def test_gym_make_refuses_unknown_render_modes_and_cameras():
+    with pytest.raises(ValueError, match="render_mode='ascii' is not allowed"):
+        gym.make(ENV_ID, render_mode="ascii")
     with pytest.raises(ValueError, match="camera_name='nope'"):
         gym.make(ENV_ID, render_mode="rgb_array", camera_name="nope")
+
+
+def test_human_mode_without_a_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = gym.make(ENV_ID, render_mode="human")  # the window opens with the first frame, at reset
+    assert env.unwrapped.render_mode == "human"
+    with pytest.raises(RuntimeError, match="needs a display.*adrc-mj video"):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_a_short_T_moves_the_cost_window_to_its_second_half():
+    env = gym.make(ENV_ID, T=0.2)  # t_from = 5 s would leave no cost window
+    assert env.unwrapped.scenario.t_from == pytest.approx(0.1)
+    env.reset(seed=0)
+    infos = [env.step(np.array([0.01]))[4] for _ in range(200)]
+    assert infos[99]["J_e_int"] == 0.0 < infos[101]["J_e_int"]  # costs count from t > 0.1 s
+    # a T the default t_from fits keeps it: the costs are the replay's (adrc_mj.simulate with that T)
+    assert gym.make(ENV_ID, T=7.0).unwrapped.scenario.t_from == MountScenario().t_from == 5.0
+    assert gym.make(ENV_ID, T=2.0, t_from=0.5).unwrapped.scenario.t_from == 0.5
+    env = gym.make(ENV_ID)  # reset options: the same rule, on the env's scenario
+    env.reset(seed=0, options={"T": 1.0})
+    assert env.unwrapped.scenario.t_from == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="t_from"):
+        gym.make(ENV_ID, T=2.0, t_from=3.0)
+
+
+def test_time_limit_and_the_env_truncate_at_the_same_step():
+    spec = gym.spec(ENV_ID)
+    scn = MountScenario()
+    assert spec.max_episode_steps == round(scn.T / scn.mount.Ts) == 20_000
+    limited, own = gym.make(ENV_ID), gym.make(ENV_ID, max_episode_steps=-1)  # TimeLimit, and the env alone
+    for env in (limited, own):
+        env.reset(seed=0)
+        flags = [env.step(np.zeros(1))[3] for _ in range(spec.max_episode_steps)]
+        assert flags.index(True) == spec.max_episode_steps - 1
+    short = gym.make(ENV_ID, T=0.5)  # a shorter T: the env's own truncation, long before the TimeLimit's
+    short.reset(seed=0)
+    assert [short.step(np.zeros(1))[3] for _ in range(500)].index(True) == 499
+
+
+def test_reset_info_has_the_step_info_keys_at_t_zero():
+    env = TelescopeMountEnv()
+    _, info0 = env.reset(seed=0)
+    az = {name: env.data.qpos[env.model.jnt_qposadr[env.model.joint(name).id]] for name in ("az_motor", "az_flex")}
+    _, _, _, _, info1 = env.step(np.array([0.01]))
+    assert set(info0) == set(info1)
+    assert info0["t"] == 0.0 and info0["diverged"] is False
+    assert info0["q"] == az["az_motor"] and info0["q_load"] == az["az_motor"] + az["az_flex"]
+    assert all(info0[k] == 0.0 for k in ("J_e", "J_u", "J_e_int", "J_u_int", "saturated", "tau_applied"))
+
+
+def test_step_before_reset_is_a_clear_error():
+    env = TelescopeMountEnv()
+    with pytest.raises(RuntimeError, match=r"step\(\) before reset\(\)"):
+        env.step(np.zeros(1))
+    env.reset(seed=0)
+    env.step(np.zeros(1))
