@@ -117,7 +117,7 @@ class MountViewer:
             draw.title = "policy: the caller's (gymnasium env)"
         return draw
 
-    def _overlay_images(self, t: float, q: float, e: float) -> list:
+    def _overlay_images(self, vp, t: float, q: float, e: float) -> list:
         """The video's overlay, laid out for the window's size, drawn on black and cut into its two boxes (the
         text panel with the strip chart, top left; the exaggeration label, top right), placed at the window's
         corners."""
@@ -128,7 +128,6 @@ class MountViewer:
         panel = img[:, :max(d.text_w + 2 * d.pad, x + cw + d.pad)]
         label_left = int(np.flatnonzero(img[0].any(axis=1))[0])  # row 0 is black but for the label's box
         label = img[:2 * d.pad + d.line_h, label_left:]
-        vp = self._handle.viewport
         return [(mujoco.MjrRect(0, vp.height - panel.shape[0], panel.shape[1], panel.shape[0]), panel),
                 (mujoco.MjrRect(vp.width - label.shape[1], vp.height - label.shape[0], label.shape[1],
                                 label.shape[0]), label)]
@@ -161,7 +160,10 @@ class MountViewer:
             self._view.qpos[az] = m0[az] + self.exaggerate * (data.qpos[az] - m0[az])
             mujoco.mj_forward(self._model, self._view)
         self._handle.sync()
-        self._handover.put(self._overlay_images(t, float(data.qpos[az[0]]), e))
+        vp = self._handle.viewport
+        if vp is None:  # the window was closed since the check above
+            return not self.closed
+        self._handover.put(self._overlay_images(vp, t, float(data.qpos[az[0]]), e))
         return not self.closed
 
     def close(self) -> None:
