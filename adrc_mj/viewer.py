@@ -52,6 +52,7 @@ class MountViewer:
             observer or "reso", omega_o, 1.0, fps, SIZES[0], CAMERAS[0], exaggerate, "medium", 0)
         self.observer = observer
         self._handle = self._handover = None
+        self._threads = ()
         self._closed = False
 
     @property
@@ -172,7 +173,7 @@ class MountViewer:
             self._handover.stop()  # first: it may not call into the viewer once that is gone
         if self._handle is not None and not self._closed:
             self._handle.close()
-        for thread in getattr(self, "_threads", ()):
+        for thread in self._threads:
             thread.join()
         self._closed = True
 
