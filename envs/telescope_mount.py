@@ -72,7 +72,7 @@ class TelescopeMountEnv(MujocoEnv):
     ``gym.make`` adds gymnasium's ``TimeLimit`` at the registered ``max_episode_steps`` = 20000, the default
     ``T / Ts``: the same step as the env's own truncation by default and never before it for ``T <= 20`` s; a
     longer ``T`` through ``gym.make`` needs ``max_episode_steps=round(T / Ts)`` (or -1) as well, as gymnasium
-    cannot hand ``make``'s ``max_episode_steps`` to the env.
+    cannot hand ``make``'s ``max_episode_steps`` to the env (``make`` warns of it).
 
     **info**: ``t``, ``e`` (true error, rad), ``q`` (true motor angle), ``q_load`` (true tube azimuth, past the
     flexible joint), ``tau_applied``, ``tau_friction``,
@@ -150,7 +150,7 @@ class TelescopeMountEnv(MujocoEnv):
         from adrc_mj.engine import MountEngine
 
         self.engine = MountEngine([scn], model=self.model, datas=[self.data])
-        self._steps = int(round(scn.T / scn.mount.Ts))
+        self.episode_steps = int(round(scn.T / scn.mount.Ts))  # the env's own truncation
         self._cmd, self._cmd_el = np.zeros(1), np.full(1, np.nan)
         self._needs_reset = True
 
@@ -219,4 +219,4 @@ class TelescopeMountEnv(MujocoEnv):
         info = self._info()
         S = eng.S[0]
         return (self._get_obs(), -abs(info["e"]) * ARCSEC, int(S[E.S_STATUS]) != E.OK,
-                bool(S[E.S_K] >= self._steps), info)
+                bool(S[E.S_K] >= self.episode_steps), info)

@@ -206,6 +206,16 @@ def test_time_limit_and_the_env_truncate_at_the_same_step():
     assert [short.step(np.zeros(1))[3] for _ in range(500)].index(True) == 499
 
 
+def test_make_warns_when_its_time_limit_would_end_a_longer_episode_early():
+    import warnings
+    with pytest.warns(UserWarning, match="T=30 s is 30000 steps, longer than the registered max_episode_steps="
+                                         "20000: unless gym.make was given max_episode_steps=30000"):
+        gym.make(ENV_ID, T=30.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        gym.make(ENV_ID, T=20.0)
+
+
 def test_reset_info_has_the_step_info_keys_at_t_zero():
     env = TelescopeMountEnv()
     _, info0 = env.reset(seed=0)
