@@ -64,7 +64,7 @@ FIGURES = [
      "--no-progress && adrc-mj plot-sweep tradeoff-sim-noisy.jsonl --out docs", ["docs/tradeoff-sim-noisy.png"],
      {"slow"}),
     ("python -c \"from adrc_mj.video import render_still; render_still('docs/mount_frame.png', t=1.267, "
-     "camera='both', size=(1280, 720), quality='high')\"", ["docs/mount_frame.png"], set()),
+     "camera='both', size=(1280, 720), quality='high')\"", ["docs/mount_frame.png"], {"slow"}),
 ]
 
 
