@@ -61,6 +61,25 @@ QUALITIES = {
 EGL_PACKAGES = ("libegl1", "libopengl0", "libegl-mesa0", "libgl1-mesa-dri")
 
 AZIMUTH_JOINTS = ("az_motor", "az_flex")
+
+
+def azimuth_addresses(model: mujoco.MjModel) -> np.ndarray:
+    """The ``qpos`` addresses of :data:`AZIMUTH_JOINTS`, the joints a view exaggerates."""
+    return np.array([model.jnt_qposadr[model.joint(n).id] for n in AZIMUTH_JOINTS])
+
+
+def exaggerated_view(model: mujoco.MjModel, view: mujoco.MjData, data: mujoco.MjData, az: np.ndarray,
+                     exaggerate: float) -> None:
+    """Pose ``view`` as ``data`` with the azimuth angles ``az`` scaled by ``exaggerate`` about the model's zero
+    (module doc), and compute its kinematics for drawing."""
+    view.qpos[:] = data.qpos
+    view.qpos[az] = model.qpos0[az] + exaggerate * (data.qpos[az] - model.qpos0[az])
+    mujoco.mj_forward(model, view)
+
+
+def exaggeration_label(exaggerate: float) -> str:
+    """The label every exaggerated frame carries."""
+    return "true scale (motion x1)" if exaggerate == 1 else f"azimuth motion x{exaggerate:g} (view only)"
 _SIZE_CHOICES = " or ".join(f"{w}x{h}" for w, h in SIZES)
 # Least time a frame takes (simulation and rendering; a GPU's EGL, where a 2-core CPU's Mesa takes 40-60 ms): a
 # video whose frames would take longer than ADRC_MJ_MAX_SECONDS even at this speed is refused before it starts.
@@ -256,11 +275,11 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
     vw = width // len(views)
     model = _view_model(eng.models[0], quality, vw, height)
     view = mujoco.MjData(model)
-    az = [model.jnt_qposadr[model.joint(n).id] for n in AZIMUTH_JOINTS]
+    az = azimuth_addresses(model)
     renderer = make_renderer(model, vw, height)
     _set_flags(renderer, quality)
-    label = "true scale (motion x1)" if exaggerate == 1 else f"azimuth motion x{exaggerate:g} (view only)"
-    draw = _Overlay(width, height, views, label, observer, omega_o, fps) if overlay else None
+    draw = _Overlay(width, height, views, exaggeration_label(exaggerate), observer, omega_o, fps) if overlay \
+        else None
     st = stats if stats is not None else {}
     st.update(backend=os.environ.get("MUJOCO_GL"), frames=0, render_s=0.0, sim_s=0.0, overlay_s=0.0)
     frame = np.empty((height, width, 3), np.uint8)
@@ -274,10 +293,7 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
                 raise Diverged(observer, omega_o, k * Ts, eng.failure(0))
             e = float(eng.S[0, S_E])
             t1 = time.perf_counter()
-            view.qpos[:] = data.qpos
-            for a in az:
-                view.qpos[a] = model.qpos0[a] + exaggerate * (data.qpos[a] - model.qpos0[a])
-            mujoco.mj_forward(model, view)
+            exaggerated_view(model, view, data, az, exaggerate)
             for i, cam in enumerate(views):
                 renderer.update_scene(view, camera=cam)
                 frame[:, i * vw:(i + 1) * vw] = renderer.render()

@@ -26,6 +26,9 @@ import warnings
 import mujoco
 import numpy as np
 
+from .video import (CAMERAS, SIZES, _check_args, _Overlay, azimuth_addresses, exaggerated_view,
+                    exaggeration_label)
+
 __all__ = ["FPS", "MountViewer", "view"]
 
 #: Window syncs per second of simulated time.
@@ -45,7 +48,6 @@ class MountViewer:
 
     def __init__(self, exaggerate: float = 1000.0, observer: str | None = None, omega_o: float | None = None,
                  fps: int = FPS):
-        from .video import CAMERAS, SIZES, _check_args
 
         # the video's checks; the size, camera, quality, seed and duration here are placeholders it needs
         self.omega_o, _, self.fps, _, self.exaggerate = _check_args(
@@ -66,13 +68,11 @@ class MountViewer:
         self._require_display()
         import mujoco.viewer
 
-        from .video import AZIMUTH_JOINTS
-
         # the view's own model and data: the viewer's panels may change options, perturb bodies or reset its
         # data, and none of that may reach the simulation
         self._model = copy.deepcopy(model)
         self._view = mujoco.MjData(self._model)
-        self._az = np.array([self._model.jnt_qposadr[self._model.joint(n).id] for n in AZIMUTH_JOINTS])
+        self._az = azimuth_addresses(self._model)
         before = set(threading.enumerate())
         self._handle = mujoco.viewer.launch_passive(self._model, self._view, show_left_ui=False,
                                                     show_right_ui=False)
@@ -109,10 +109,9 @@ class MountViewer:
                                "render_mode='rgb_array')")
 
     def _new_overlay(self):
-        from .video import _Overlay
 
         w, h = self._size
-        label = "true scale (motion x1)" if self.exaggerate == 1 else f"azimuth motion x{self.exaggerate:g} (view only)"
+        label = exaggeration_label(self.exaggerate)
         draw = _Overlay(w, h, ("fixed",), label, self.observer or "reso", self.omega_o, self.fps)
         if self.observer is None:
             draw.title = "policy: the caller's (gymnasium env)"
@@ -155,16 +154,13 @@ class MountViewer:
         elif wait > 0:
             time.sleep(wait)
         self._next = self._t0 + (np.floor((t - self._t0) * self.fps + 1e-9) + 1) / self.fps
-        az, m0 = self._az, self._model.qpos0
         with self._handle.lock():
-            self._view.qpos[:] = data.qpos
-            self._view.qpos[az] = m0[az] + self.exaggerate * (data.qpos[az] - m0[az])
-            mujoco.mj_forward(self._model, self._view)
+            exaggerated_view(self._model, self._view, data, self._az, self.exaggerate)
         self._handle.sync()
         vp = self._handle.viewport
         if vp is None:  # the window was closed since the check above
             return not self.closed
-        self._handover.put(self._overlay_images(vp, t, float(data.qpos[az[0]]), e))
+        self._handover.put(self._overlay_images(vp, t, float(data.qpos[self._az[0]]), e))
         return not self.closed
 
     def close(self) -> None:
@@ -227,7 +223,6 @@ def view(observer: str = "reso", omega_o: float | None = None, seconds: float | 
     """
     from .envs import TelescopeMountEnv
     from .replay import Diverged, make_policy
-    from .video import CAMERAS, SIZES, _check_args
 
     # the video's checks (seconds: of simulated time; the size, camera and quality: placeholders)
     _check_args(observer, omega_o, 1.0 if seconds is None else seconds, fps, SIZES[0], CAMERAS[0], exaggerate,
