@@ -399,7 +399,7 @@ class _Help(argparse.RawDescriptionHelpFormatter):
     are left out), and descriptions kept as written."""
 
     def _get_help_string(self, action):
-        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in (action.help or ""):
+        if any(action.default is v for v in (None, False, argparse.SUPPRESS)) or "%(default)" in (action.help or ""):
             return action.help
         return f"{action.help} (default: %(default)s)"
 

@@ -144,7 +144,7 @@ def test_version_names_the_package_and_mujoco(capsys):
 
 
 @pytest.mark.parametrize("command, shown", [
-    ("video", ["(default: 10.0)", "(default: mount.mp4)", "fixed, track, both"]),
+    ("video", ["(default: 10.0)", "(default: mount.mp4)", "fixed, track, both", "noise seed (default: 0)"]),
     ("plot-sweep", ["(default: figures)"]),
     ("tune", ["(default: 0.01)", "(default: all six)", "am-reso"]),
     ("table", ["(default: 20 for Table 2, else 1)", "1, 2, 3"]),
