@@ -12,8 +12,9 @@ from adrc_mj.validation import check_number
 
 from .telescope_mount import env_scenario
 
-_INFO = ("t", "e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance", "J_e", "J_e_arcsec", "J_u",
-         "J_e_int", "J_u_int", "saturated", "diverged")
+#: the single env's info keys read straight off the engine's state, and the rest (costs, diverged)
+_STATE_INFO = ("e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance")
+_INFO = ("t", *_STATE_INFO, "J_e", "J_e_arcsec", "J_u", "J_e_int", "J_u_int", "saturated", "diverged")
 
 
 class TelescopeMountVectorEnv(VectorEnv):
@@ -59,6 +60,8 @@ class TelescopeMountVectorEnv(VectorEnv):
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / scn.mount.Ts)))
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
         self._done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._state_cols = [engine.S_E, engine.S_Q, engine.S_Q_LOAD, engine.S_TAU_APPLIED, engine.S_TAU_FR,
+                            engine.S_TAU_D]  # the engine's columns of _STATE_INFO
 
     def _reset_ids(self, ids) -> None:
         self.engine.reset(ids, seeds=[int(self._rngs[i].integers(2**63)) for i in ids])
@@ -87,29 +90,26 @@ class TelescopeMountVectorEnv(VectorEnv):
                              f"(torque / torque_limit)")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite; got " + str(a[~np.isfinite(a)][:3]))
-        resetting = np.flatnonzero(self._done)
-        if len(resetting):
-            self._reset_ids(resetting)
-        stepping = ~np.isin(np.arange(self.num_envs), resetting)
+        stepping = ~self._done  # gymnasium's NEXT_STEP autoreset: the copies that ended reset, and do not step
+        resetting = not stepping.all()
+        if resetting:
+            self._reset_ids(np.flatnonzero(self._done))
         cmd = a[:, 0] * self.torque_limit
         cmd_el = a[:, 1] * self.torque_limit if self.both_axes else None
-        eng.step(cmd, cmd_el, None if len(resetting) == 0 else stepping)
+        eng.step(cmd, cmd_el, stepping if resetting else None)
         S = eng.S
         status = S[:, E.S_STATUS]
-        e = S[:, E.S_E].copy()
-        reward = np.where(stepping, -np.abs(e) * ARCSEC, 0.0)
+        info = self._info(stepping)
+        reward = np.where(stepping, np.abs(info["e"]) * -ARCSEC, 0.0)
         terminated = stepping & (status != E.OK)
         truncated = stepping & ~terminated & (S[:, E.S_K] >= self._steps)
         self._done = terminated | truncated
-        return self._obs(), reward, terminated, truncated, self._info(stepping)
+        return self._obs(), reward, terminated, truncated, info
 
     def _info(self, stepping) -> dict:
         E, eng = self._e, self.engine
         S = eng.S
-        info = {"t": S[:, E.S_K] * eng.Ts, "e": S[:, E.S_E].copy(), "q": S[:, E.S_Q].copy(),
-                "q_load": S[:, E.S_Q_LOAD].copy(),
-                "tau_applied": S[:, E.S_TAU_APPLIED].copy(), "tau_friction": S[:, E.S_TAU_FR].copy(),
-                "tau_disturbance": S[:, E.S_TAU_D].copy(), **eng.costs(), "diverged": S[:, E.S_STATUS] == E.DIVERGED}
-        for key in _INFO:
-            info["_" + key] = stepping
+        info = dict(zip(_STATE_INFO, S[:, self._state_cols].T))  # one gather: rows of a fresh (6, n) array
+        info.update(t=S[:, E.S_K] * eng.Ts, **eng.costs(), diverged=S[:, E.S_STATUS] == E.DIVERGED)
+        info.update({"_" + key: stepping for key in _INFO})
         return info
