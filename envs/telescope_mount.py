@@ -14,6 +14,9 @@ from adrc_mj.validation import check_number
 from adrc_mj.video import QUALITIES
 
 
+MAX_FRAME = 8192  # px: a frame's side; Mesa's off-screen buffers go to 16384, and one such frame is 800 MB
+
+
 def _overrides(kwargs: dict) -> dict:
     """``make`` keywords to dotted override keys: ``mount__encoder__noise_std`` -> ``mount.encoder.noise_std``."""
     return {key.replace("__", "."): value for key, value in kwargs.items()}
@@ -108,6 +111,9 @@ class TelescopeMountEnv(MujocoEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not allowed: one of "
                              f"{self.metadata['render_modes']} or None")
+        # checked here: MuJoCo meets a bad size only at the first frame, with a GL error that names nothing
+        width, height = (check_number(name, v, 1, MAX_FRAME, integer=True)
+                         for name, v in (("width", width), ("height", height)))
         if viewer is not None and render_mode != "human":
             raise ValueError(f"viewer={viewer!r} is not allowed with render_mode={render_mode!r}: "
                              f"only with render_mode='human'")
@@ -187,6 +193,9 @@ class TelescopeMountEnv(MujocoEnv):
         return info
 
     def render(self):
+        if self.render_mode is None:
+            raise ValueError("render() needs a render_mode: make the env with render_mode='rgb_array', "
+                             "'depth_array' or 'human'")
         if self.render_mode != "human":
             return super().render()
         S = self.engine.S[0]

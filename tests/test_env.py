@@ -134,6 +134,10 @@ def test_compare_script_prints_table3_identical_to_the_cli(tmp_path):
     ({"mount__encoder__bits": 0}, "bits"),
     ({"no_such_parameter": 1}, "unknown override key"),
     ({"scenario": "sim-clean"}, "not a mount scenario"),
+    ({"render_mode": "rgb_array", "width": 0}, r"width=0 is not allowed: it must be an integer >= 1 and <= 8192"),
+    ({"render_mode": "rgb_array", "height": -5}, "height=-5 is not allowed"),
+    ({"render_mode": "rgb_array", "width": 100000}, "width=100000 is not allowed"),
+    ({"width": 640.5}, "width=640.5 is not allowed"),
 ])
 def test_bad_kwargs_are_clear_errors(kwargs, word):
     with pytest.raises(ValueError, match=word):
@@ -143,6 +147,8 @@ def test_bad_kwargs_are_clear_errors(kwargs, word):
 def test_bad_actions_and_reset_options_are_errors():
     env = TelescopeMountEnv()
     env.reset(seed=0)
+    with pytest.raises(ValueError, match="render\\(\\) needs a render_mode"):
+        env.render()
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(2))
     with pytest.raises(ValueError, match="finite"):
