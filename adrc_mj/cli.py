@@ -394,9 +394,18 @@ def cmd_identify(args):
     print(json.dumps({k: out[k] for k in ("unknowns", "loss", "table3")}, indent=1))
 
 
-class _Help(argparse.RawDescriptionHelpFormatter):
+class _Help(argparse.HelpFormatter):
     """Every option's default in its help (where it has one: a flag's False and a None that the help explains
-    are left out), and descriptions kept as written."""
+    are left out), and no line broken inside a hyphenated name (``am-`` / ``eso5``)."""
+
+    def _split_lines(self, text, width):
+        import textwrap
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+    def _fill_text(self, text, width, indent):
+        import textwrap
+        return textwrap.fill(" ".join(text.split()), width, initial_indent=indent, subsequent_indent=indent,
+                             break_on_hyphens=False)
 
     def _get_help_string(self, action):
         if any(action.default is v for v in (None, False, argparse.SUPPRESS)) or "%(default)" in (action.help or ""):
@@ -416,12 +425,12 @@ def main(argv=None):
     _add_parser = sub.add_parser
     sub.add_parser = lambda *a, **kw: _add_parser(*a, formatter_class=_Help, description=kw.get("help"), **kw)
 
-    def common(p, seeds=True):
+    def common(p, seeds=True, seeds_default="1"):
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
         p.add_argument("--json", action="store_true", help="print a JSON list of rows")
         if seeds:
             p.add_argument("--seeds", type=int, default=None,
-                           help="Monte Carlo over this many noise seeds (default: 20 for Table 2, else 1)")
+                           help=f"Monte Carlo over this many noise seeds (default: {seeds_default})")
 
     p = sub.add_parser("simulate", help="run one observer in one scenario")
     p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
@@ -438,7 +447,7 @@ def main(argv=None):
                    help="expected costs and one-run std in closed form (no Monte Carlo)")
     p.add_argument("--model", default=None,
                    help="Table 3's mount: identified, estimated, or an adrc-mj identify file (default: identified)")
-    common(p)
+    common(p, seeds_default="20 for Table 2, else 1")
     p.set_defaults(func=cmd_table)
 
     p = sub.add_parser("sweep", help="the grid observers x omega_o x seeds x overrides, in parallel, resumable")
@@ -470,7 +479,7 @@ def main(argv=None):
     p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target, or that minimises a cost")
     p.add_argument("--observer", default=None, help="O[,O...] (default: all six). " + _OBSERVER_HELP)
     p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--target", type=float, default=TARGET_JE, help="the J_e to reach [rad] (the paper's)")
+    p.add_argument("--target", type=float, default=TARGET_JE, help="the J_e to reach (the paper's): rad s on the linear plant, rad on the mount")
     p.add_argument("--minimize", default=None, choices=["J_e", "J_u", "J_f", "J_f_true"],
                    help="find the omega_o that minimises this cost (its expectation on the linear scenarios)")
     p.add_argument("--max-J-u", dest="max_J_u", type=float, default=None,

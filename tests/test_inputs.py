@@ -341,7 +341,12 @@ def test_expected_costs_refuse_a_run_whose_covariances_exceed_the_memory_limit()
 
 @pytest.mark.parametrize("override", ["T=1e9", "mount.disturbance.amplitude=1e300"])
 def test_table3_with_rows_that_could_not_be_computed_exits_nonzero(capsys, override):
+    import warnings
+
     from adrc_mj.cli import main
-    assert main(["table", "3", "--set", override]) == 2
+    with warnings.catch_warnings(record=True) as caught:  # MuJoCo's resets warn, one per simulation
+        warnings.simplefilter("always")
+        assert main(["table", "3", "--set", override]) == 2
+    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == (6 if "amplitude" in override else 0)
     out, err = capsys.readouterr()
     assert out.count("| error: ") == 6 and "Table 3: no result for eso3, eso5, reso" in err
