@@ -574,8 +574,10 @@ class MountEngine:
         low = (self._noise_std > 0) & active & (self.S[:, S_NOISE_I] >= self._noise_buf)
         for i in np.flatnonzero(low):
             self._refill(i, 1)
-        # one period on one thread: between two env steps the pool's threads fall asleep, and waking them costs
-        # more than the period (64 envs: 0.83 ms a step threaded, 0.53 ms on one thread, scripts/bench_env.py)
+        # one period on one thread. Threaded, 64 envs: passive threads fall asleep between two env steps and
+        # waking them eats the gain (0.43-0.50 ms a step against 0.46 ms on one thread); spin-waiting threads
+        # (GOMP_SPINCOUNT=3e5) take 0.26-0.34 ms on an idle machine but 1.1-1.5 ms with the other core busy
+        # (one thread: 0.5-0.8 ms), and these machines are shared
         _plant(self.P, self.S, self.A, self.I, self.noise, cmd, cmd_el, active)
         failed = np.flatnonzero(active & (self.S[:, S_STATUS] == FAILED))
         if len(failed):
