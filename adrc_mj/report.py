@@ -133,8 +133,10 @@ def _paper_table(number):
     blocks = _blocks(text)
     (_, header, rows), = [b for b in blocks if b[0] == "table"]
     caption, *notes = [b[1] for b in blocks if b[0] == "p"]
+    # the page splits the CLI's "ours / paper (difference)" cells into columns
+    caption = caption.split("; each cell:")[0] + "; diff: the relative difference"
     if number == 3:
-        caption += "; diff: the relative difference of the printed values"
+        caption += " of the printed values"
     return _table(*_columns(header, rows), _inline(caption), f"table-{number}") + "".join(
         f'<p class="note">{_inline(n)}</p>\n' for n in notes)
 

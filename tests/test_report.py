@@ -106,7 +106,7 @@ def test_linear_tables_hold_what_the_table_command_prints(page, number):
     title, header, rows = cli_table(number)
     table = dom_table(page[0], f"table-{number}")
     dom_header, *dom_rows = table["rows"]
-    assert table["caption"] == title
+    assert table["caption"] == title.split("; each cell:")[0] + "; diff: the relative difference"
     assert dom_header == [h for name in header
                           for h in ((name, f"paper {name}", f"{name} diff") if name in COSTS else (name,))]
     assert len(dom_rows) == len(rows) == 6
