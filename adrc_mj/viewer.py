@@ -48,7 +48,6 @@ class MountViewer:
 
     def __init__(self, exaggerate: float = 1000.0, observer: str | None = None, omega_o: float | None = None,
                  fps: int = FPS):
-
         # the video's checks; the size, camera, quality, seed and duration here are placeholders it needs
         self.omega_o, _, self.fps, _, self.exaggerate = _check_args(
             observer or "reso", omega_o, 1.0, fps, SIZES[0], CAMERAS[0], exaggerate, "medium", 0)
@@ -109,7 +108,6 @@ class MountViewer:
                                "render_mode='rgb_array')")
 
     def _new_overlay(self):
-
         w, h = self._size
         label = exaggeration_label(self.exaggerate)
         draw = _Overlay(w, h, ("fixed",), label, self.observer or "reso", self.omega_o, self.fps)
