@@ -7,8 +7,16 @@ Each simulation owns an ``MjData``. Per physics substep the engine writes the ve
 disturbance into ``qfrc_applied`` and the (lagged) motor torque into ``ctrl``, then calls MuJoCo's C ``mj_step``
 directly from compiled code (numba, through the symbol in the wheel's ``libmujoco``). Per control period it reads
 the encoder, runs each simulation's own observer ``x+ = Ad x + Bd [y, u]`` and eq. (3), and accumulates Table 3's
-costs; full traces are kept only when asked for. Simulations run on a thread pool (``numba.prange``), each on its
-own ``MjData``, so a batch gives every simulation bit for bit what it gets alone.
+costs; full traces are kept only when asked for. Each simulation runs on its own ``MjData`` and on one thread at a
+time, so a batch gives every simulation bit for bit what it gets alone, on any number of threads.
+
+Threads: ``run`` (whole runs, chunks of :data:`CHUNK` periods) spreads the simulations over ``numba.prange``.
+``step`` (one period, what the vector env calls) shares each period between the caller's thread and a small pool
+of its own, whose threads wait by yielding the core rather than sleeping: a period of 64 simulations takes about
+0.17 ms, and OpenMP's sleeping threads took longer to wake than they saved (0.43-0.50 ms a step against 0.46 ms on
+one thread), while its spinning ones stalled the step whenever another process held the second core (1.1-1.5 ms).
+The threads take a few simulations at a time off a shared counter, so one that the OS holds back delays those,
+never the period: the caller takes whatever is left.
 
 Why not ``mujoco.batch``: LuGre must act between the substeps, so a batch driven from Python pays a ``Batch.step``
 call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; calling ``mj_step``
@@ -28,7 +36,9 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import threading
 import warnings
+import weakref
 from pathlib import Path
 
 import mujoco
@@ -39,6 +49,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from .friction import lugre_update
+from .metrics import ARCSEC
 
 __all__ = ["OK", "DIVERGED", "FAILED", "MountEngine", "ControllerRows", "SimulationFailed", "CHUNK", "SIGNALS"]
 
@@ -86,6 +97,38 @@ def _void(typingctx, addr):
     return types.voidptr(types.uintp), codegen
 
 
+def _slot(context, builder, sig, args):
+    return builder.gep(context.make_array(sig.args[0])(context, builder, args[0]).data, [args[1]])
+
+
+_I64 = types.Array(types.int64, 1, "C")
+
+
+@intrinsic
+def _load(typingctx, ctl, idx):  # atomic: another thread writes it
+    def codegen(context, builder, sig, args):
+        return builder.load_atomic(_slot(context, builder, sig, args), "acquire", 8)
+    return types.int64(_I64, types.intp), codegen
+
+
+@intrinsic
+def _store(typingctx, ctl, idx, value):
+    def codegen(context, builder, sig, args):
+        builder.store_atomic(args[2], _slot(context, builder, sig, args), "release", 8)
+        return context.get_dummy_value()
+    return types.void(_I64, types.intp, types.int64), codegen
+
+
+@intrinsic
+def _fetch_add(typingctx, ctl, idx, value):
+    def codegen(context, builder, sig, args):
+        return builder.atomic_rmw("add", _slot(context, builder, sig, args), args[2], "acq_rel")
+    return types.int64(_I64, types.intp, types.int64), codegen
+
+
+_sched_yield = types.ExternalFunction("sched_yield", types.int32())  # libc's, as the process has it
+_usleep = types.ExternalFunction("usleep", types.int32(types.uint32))
+
 # ---------------------------------------------------------------------------------------------- row layouts
 # Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
 # computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation
@@ -118,6 +161,11 @@ OK, DIVERGED, FAILED = 0, 1, 2
 #: recorded signals (``record=True``), one row per control period
 SIGNALS = ("q", "q_meas", "q_d", "e", "tau", "tau_cmd", "f_hat", "e_dot_hat", "h_m_hat", "tau_friction",
            "tau_disturbance")
+
+#: :meth:`MountEngine.readout`'s rows: the time, the last period's state, then Table 3's costs (:data:`COSTS`)
+READOUT = ("t", "e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance",
+           "J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
+COSTS = READOUT[7:]
 
 #: control periods per compiled call: the noise refill, Ctrl-C and the warning checks happen between calls
 CHUNK = 1000
@@ -332,20 +380,112 @@ def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
         _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
 
 
-@_jit
-def _plant(P, S, A, I, noise, cmd, cmd_el, active):
-    for i in range(P.shape[0]):
-        if active[i]:
-            _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+# One control period of a batch, shared between the caller's thread and the pool's (``_plant_serve``): each thread
+# takes the next few simulations off a counter until none is left, so a thread that the OS holds back (a shared
+# machine) delays a few simulations, not half the batch. Slots of ``ctl``, a cache line apart: the period's
+# generation (and, beside it, how many simulations a thread takes at a time), the next simulation to take, the
+# simulations done, the stop flag.
+_GEN, _TAKE, _NEXT, _DONE, _STOP = 0, 1, 8, 16, 24
+#: an idle pool thread calls sched_yield this many times (about 5 ms here: a vector env's steps come closer than
+#: that), then sleeps 10 ms at a time (the caller never waits for a sleeping thread: it takes the whole period)
+_SPINS, _NAP_US = 20000, 10000
 
 
 @_jit
-def _policy(C, X, OM, W, obs, applied_known, out):
-    """The batched ADRCPolicy: feed each observer the applied torque of the last period, then eq. (3)."""
-    for i in range(C.shape[0]):
+def _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active):
+    n, done, take = P.shape[0], 0, _load(ctl, _TAKE)
+    while True:
+        i0 = _fetch_add(ctl, _NEXT, take)
+        if i0 >= n:
+            break
+        for i in range(i0, min(i0 + take, n)):
+            if active[i]:
+                _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+            done += 1
+    _fetch_add(ctl, _DONE, done)
+
+
+@_jit
+def _plant_serve(ctl, P, S, A, I, noise, cmd, cmd_el, active):
+    """A pool thread: take part in every period that the caller opens, until the stop flag."""
+    seen, idle = 0, 0  # the generation the pool starts at: a period opened before this thread ran is still new
+    while _load(ctl, _STOP) == 0:
+        gen = _load(ctl, _GEN)
+        if gen != seen:
+            seen, idle = gen, 0
+            _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active)
+        elif idle < _SPINS:
+            idle += 1
+            _sched_yield()
+        else:
+            _usleep(_NAP_US)
+
+
+@_jit
+def _plant(ctl, P, S, A, I, noise, cmd, cmd_el, active, cmd_in, cmd_el_in, mask, pooled):
+    """One period of the running simulations in ``mask``. Returns -1 - i if simulation i needs encoder noise first
+    (nothing stepped), else how many simulations failed (MuJoCo warned) in this period."""
+    n = P.shape[0]
+    for i in range(n):
+        active[i] = mask[i] and S[i, S_STATUS] == OK
+        if active[i] and P[i, P_ENC_NOISE] != 0.0 and S[i, S_NOISE_I] >= noise.shape[1]:
+            return -1 - i
+    cmd[:] = cmd_in
+    cmd_el[:] = cmd_el_in
+    if pooled:  # the buffers are written before the counters open the period (release), and read after (acquire)
+        _store(ctl, _DONE, 0)
+        _store(ctl, _NEXT, 0)
+        _fetch_add(ctl, _GEN, 1)
+        _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active)
+        while _load(ctl, _DONE) < n:  # the pool's last simulations; yield, in case its thread waits for this core
+            _sched_yield()
+    else:
+        for i in range(n):
+            if active[i]:
+                _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+    failed = 0
+    for i in range(n):
+        if active[i] and S[i, S_STATUS] == FAILED:
+            failed += 1
+    return failed
+
+
+@_jit
+def _pool_stop(ctl):
+    _store(ctl, _STOP, 1)
+
+
+@_jit
+def _policy(C, X, OM, W, obs, applied_known, limits, out):
+    """The batched ADRCPolicy: feed each observer the applied torque of the last period, then eq. (3), as a
+    fraction of each controller's torque limit. Returns -1; or i if observation i is not finite (then nothing is
+    done); or N + i if controller i diverged (its estimate or command is not finite)."""
+    n = C.shape[0]
+    for i in range(n):
+        for j in range(5):
+            if not abs(obs[i, j]) < math.inf:
+                return i
+    bad = -1
+    for i in range(n):
         if applied_known[i]:
             _ctrl_update(C, X, OM, W, i, obs[i, 4])
-        out[i] = _ctrl_torque(C, i, obs[i, 0], obs[i, 1], obs[i, 2])
+        out[i] = _ctrl_torque(C, i, obs[i, 0], obs[i, 1], obs[i, 2]) / limits[i]
+        applied_known[i] = True
+        if bad < 0 and (C[i, C_STATUS] != OK or not abs(C[i, C_F_HAT]) < math.inf):
+            bad = n + i
+    return bad
+
+
+@_jit
+def _readout(S, Ts, out):
+    for i in range(S.shape[0]):
+        span = max(S[i, S_N_COST], 1.0) * Ts
+        J_e = S[i, S_SUM_E] * Ts / span
+        out[0, i], out[1, i], out[2, i], out[3, i] = S[i, S_K] * Ts, S[i, S_E], S[i, S_Q], S[i, S_Q_LOAD]
+        out[4, i], out[5, i], out[6, i] = S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D]
+        out[7, i], out[8, i], out[9, i] = J_e, S[i, S_SUM_U] * Ts / span, J_e * ARCSEC
+        out[10, i], out[11, i] = S[i, S_SUM_E] * Ts, S[i, S_SUM_U] * Ts
+        out[12, i] = S[i, S_N_SAT] / max(S[i, S_K], 1.0)
 
 
 # ---------------------------------------------------------------------------------------------- Python side
@@ -485,6 +625,11 @@ class MountEngine:
         self._rngs: list = [None] * n
         self.R = np.zeros((n, len(SIGNALS), int(record)))
         self._no_el = np.full(n, np.nan)
+        # step()'s buffers, which the pool's threads read: commands, the simulations that step, the counters
+        self._cmd, self._cmd_el, self._active = np.zeros(n), np.full(n, np.nan), np.zeros(n, dtype=np.bool_)
+        self._all, self._ctl = np.ones(n, dtype=np.bool_), np.zeros(32, dtype=np.int64)
+        self._pool: list[threading.Thread] = []
+        self._stop_pool = None
         self.reset()
 
     @property
@@ -568,20 +713,36 @@ class MountEngine:
         elevation hold)."""
         cmd = np.ascontiguousarray(cmd, dtype=np.float64).reshape(self.n)
         cmd_el = self._no_el if cmd_el is None else np.ascontiguousarray(cmd_el, dtype=np.float64).reshape(self.n)
-        active = self.S[:, S_STATUS] == OK
-        if mask is not None:
-            active &= mask
-        low = (self._noise_std > 0) & active & (self.S[:, S_NOISE_I] >= self._noise_buf)
-        for i in np.flatnonzero(low):
-            self._refill(i, 1)
-        # one period on one thread. Threaded, 64 envs: passive threads fall asleep between two env steps and
-        # waking them eats the gain (0.43-0.50 ms a step against 0.46 ms on one thread); spin-waiting threads
-        # (GOMP_SPINCOUNT=3e5) take 0.26-0.34 ms on an idle machine but 1.1-1.5 ms with the other core busy
-        # (one thread: 0.5-0.8 ms), and these machines are shared
-        _plant(self.P, self.S, self.A, self.I, self.noise, cmd, cmd_el, active)
-        failed = np.flatnonzero(active & (self.S[:, S_STATUS] == FAILED))
-        if len(failed):
-            self._warn(failed)
+        mask = self._all if mask is None else np.ascontiguousarray(mask, dtype=np.bool_).reshape(self.n)
+        pooled = self._pooled()
+        while (r := _plant(self._ctl, self.P, self.S, self.A, self.I, self.noise, self._cmd, self._cmd_el,
+                           self._active, cmd, cmd_el, mask, pooled)) < 0:
+            self._refill(-1 - r, 1)
+        if r:
+            self._warn(np.flatnonzero(self._active & (self.S[:, S_STATUS] == FAILED)))
+
+    def _pooled(self) -> bool:
+        """Start (or resize) the pool that shares step()'s periods: a thread for each of numba's threads beyond
+        the caller's (:func:`set_threads`), none for a single simulation."""
+        want = numba.get_num_threads() - 1 if self.n >= 2 else 0
+        if len(self._pool) != want:
+            self.close()
+            self._ctl[:] = 0
+            # two takes per thread: neighbouring rows on one thread, and a thread held back costs one take
+            self._ctl[_TAKE] = max(1, -(-self.n // (2 * (want + 1))))
+            args = (self._ctl, self.P, self.S, self.A, self.I, self.noise, self._cmd, self._cmd_el, self._active)
+            self._pool = [threading.Thread(target=_plant_serve, args=args, daemon=True, name=f"adrc_mj-step-{k}")
+                          for k in range(want)]
+            for t in self._pool:
+                t.start()
+            self._stop_pool = weakref.finalize(self, _stop_pool, self._ctl, self._pool)
+        return bool(want)
+
+    def close(self) -> None:
+        """Stop step()'s pool threads (they also stop when the engine is collected, and at exit)."""
+        if self._stop_pool is not None:
+            self._stop_pool()
+        self._pool = []
 
     def _warn(self, ids) -> None:
         for i in ids:
@@ -615,23 +776,22 @@ class MountEngine:
                 progress(k_next - k_now)
 
     # ------------------------------------------------------------------ read-outs
-    def costs(self) -> dict:
-        """Table 3's costs of every simulation so far, as arrays: means and integrals over ``t > t_from``, and the
-        share of periods whose command was saturated."""
-        from .metrics import ARCSEC
+    def readout(self) -> np.ndarray:
+        """:data:`READOUT` of every simulation, a fresh ``(len(READOUT), N)`` array: the time, the last period's
+        true error, azimuths and mean torques, and Table 3's costs so far (means and integrals over
+        ``t > t_from``, and the share of periods whose command was saturated)."""
+        out = np.empty((len(READOUT), self.n))
+        _readout(self.S, self.Ts, out)
+        return out
 
-        S, Ts = self.S, self.Ts
-        span = np.maximum(S[:, S_N_COST], 1.0) * Ts
-        J_e = S[:, S_SUM_E] * Ts / span
-        return {"J_e": J_e, "J_u": S[:, S_SUM_U] * Ts / span, "J_e_arcsec": J_e * ARCSEC,
-                "J_e_int": S[:, S_SUM_E] * Ts, "J_u_int": S[:, S_SUM_U] * Ts,
-                "saturated": S[:, S_N_SAT] / np.maximum(S[:, S_K], 1.0)}
+    def costs(self) -> dict:
+        """Table 3's costs of every simulation so far (:data:`COSTS`), as arrays."""
+        return dict(zip(COSTS, self.readout()[-len(COSTS):]))
 
     def observation(self, both_axes: bool = False) -> np.ndarray:
         """``[encoder reading, q_d, q_d', q_d'', last applied torque]`` per simulation (and, with ``both_axes``,
         the elevation encoder and torque): what a real controller sees at the end of the period."""
-        cols = [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])
-        return self.S[:, cols]
+        return self.S[:, observation_columns(both_axes)]
 
     def trace(self, i: int) -> dict:
         """The recorded signals of simulation ``i``, one value per control period it ran."""
@@ -639,11 +799,22 @@ class MountEngine:
         return {name: self.R[i, j, :k].copy() for j, name in enumerate(SIGNALS)}
 
 
-def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray) -> np.ndarray:
-    """Torque commands (N m) of a batch of ADR controllers for observations ``obs`` (N, >= 5)."""
-    out = np.empty(len(ctrl.C))
-    _policy(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, np.ascontiguousarray(obs, dtype=np.float64), applied_known, out)
-    return out
+def observation_columns(both_axes: bool = False) -> list[int]:
+    """The columns of the plant state that make an env's observation."""
+    return [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])
+
+
+def _stop_pool(ctl, threads) -> None:
+    _pool_stop(ctl)
+    for t in threads:
+        t.join()
+
+
+def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray, limits: np.ndarray,
+                out: np.ndarray) -> int:
+    """A batch of ADR controllers: torque commands for observations ``obs`` (N, >= 5) into ``out``, as fractions
+    of ``limits``; see ``_policy`` for the returned code."""
+    return _policy(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, obs, applied_known, limits, out)
 
 
 def policy_update(ctrl: ControllerRows, i: int, tau_applied: float) -> None:

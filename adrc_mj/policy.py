@@ -119,26 +119,24 @@ class ADRCPolicy:
         """The action for an ``adrc_mj/TelescopeMount-v0`` observation, or a batch (see the class docstring)."""
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
-        obs = obs.reshape(-1, obs.shape[-1]) if obs.ndim else obs
+        if single:
+            obs = obs[None]
         if obs.ndim != 2 or obs.shape[0] != self.n or obs.shape[1] < 5:
             raise ValueError(f"observation of shape {np.shape(observation)} is not allowed: ({self.n} x) >= 5 "
                              f"entries [encoder reading, q_d, q_d', q_d'', last applied torque, ...]")
-        if not np.isfinite(obs[:, :5]).all():
-            raise ValueError(f"observation {observation!r} is not allowed: it must be finite")
-        tau = self._e.policy_step(self.rows, obs, self._pending)
-        self._check()
-        self._pending[:] = True
-        action = (tau / self._limits)[:, None]
+        action = np.empty((self.n, 1))
+        self._raise(self._e.policy_step(self.rows, obs, self._pending, self._limits, action[:, 0]), observation)
         return action[0] if single else action
 
-    def _check(self) -> None:
-        f_hat = self._col("F_HAT")
-        bad = np.flatnonzero(~np.isfinite(f_hat) | (self._col("STATUS") != 0))
-        if len(bad):
-            i = int(bad[0])
-            t = self._col("K")[i] * self.Ts
-            raise FloatingPointError(f"observer {self.observer.name} diverged (f_hat={f_hat[i]}) at t={t:.4g} s"
-                                     + (f" in controller {i}" if self.n > 1 else ""))
+    def _raise(self, code: int, observation) -> None:
+        if code < 0:
+            return
+        if code < self.n:
+            raise ValueError(f"observation {observation!r} is not allowed: it must be finite")
+        i = code - self.n
+        f_hat, t = self._col("F_HAT")[i], self._col("K")[i] * self.Ts
+        raise FloatingPointError(f"observer {self.observer.name} diverged (f_hat={f_hat}) at t={t:.4g} s"
+                                 + (f" in controller {i}" if self.n > 1 else ""))
 
     def update(self, tau_applied: float) -> None:
         """Feed the observer the torque actually applied over the period that :meth:`torque` opened."""
@@ -153,8 +151,7 @@ class ADRCPolicy:
             raise RuntimeError("torque() twice without update(): feed the applied torque first")
         if self.n != 1:
             raise ValueError(f"torque() is for one controller; this batch has {self.n}: call the policy")
-        tau = float(self._e.policy_step(self.rows, np.array([[q_meas, q_d, dq_d, 0.0, 0.0]]),
-                                        np.zeros(1, dtype=np.bool_))[0])
-        self._check()
+        obs, tau = np.array([[q_meas, q_d, dq_d, 0.0, 0.0]]), np.empty(1)
+        self._raise(self._e.policy_step(self.rows, obs, np.zeros(1, dtype=np.bool_), np.ones(1), tau), obs[0, :3])
         self._pending[0] = True
-        return tau
+        return float(tau[0])

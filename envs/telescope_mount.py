@@ -182,12 +182,8 @@ class TelescopeMountEnv(MujocoEnv):
 
     def _info(self) -> dict:
         eng, E = self.engine, self._e
-        S = eng.S[0]
-        status = int(S[E.S_STATUS])
-        info = {"t": float(S[E.S_K]) * eng.Ts, "e": float(S[E.S_E]), "q": float(S[E.S_Q]),
-                "q_load": float(S[E.S_Q_LOAD]), "tau_applied": float(S[E.S_TAU_APPLIED]),
-                "tau_friction": float(S[E.S_TAU_FR]), "tau_disturbance": float(S[E.S_TAU_D]),
-                **{k: float(v[0]) for k, v in eng.costs().items()}, "diverged": status == E.DIVERGED}
+        status = int(eng.S[0, E.S_STATUS])
+        info = dict(zip(E.READOUT, eng.readout()[:, 0].tolist()), diverged=status == E.DIVERGED)
         if status == E.FAILED:
             info["failure"] = eng.failure(0)
         return info

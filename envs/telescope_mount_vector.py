@@ -1,20 +1,33 @@
 """``adrc_mj/TelescopeMount-v0`` as a native gymnasium vector env: N mounts in one compiled engine."""
 from __future__ import annotations
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from adrc_mj import engine as E
 from adrc_mj.metrics import ARCSEC
 from adrc_mj.mount import TORQUE_LIMIT
 from adrc_mj.validation import check_number
 
 from .telescope_mount import env_scenario
 
-#: the single env's info keys read straight off the engine's state, and the rest (costs, diverged)
-_STATE_INFO = ("e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance")
-_INFO = ("t", *_STATE_INFO, "J_e", "J_e_arcsec", "J_u", "J_e_int", "J_u_int", "saturated", "diverged")
+
+@numba.njit(cache=True)
+def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags):
+    """A step's returns off the engine's state, in one pass (numpy's dozen small operations cost a tenth of the
+    physics of 64 envs): the info values (``engine.READOUT``), the observation, the reward and the flags
+    (terminated, truncated, diverged). The copies that did not step (autoreset) get reward 0 and no flags."""
+    E._readout(S, Ts, values)
+    for i in range(S.shape[0]):
+        for j in range(cols.shape[0]):
+            obs[i, j] = S[i, cols[j]]
+        ended = stepping[i] and S[i, E.S_STATUS] != E.OK
+        reward[i] = abs(values[1, i]) * -ARCSEC if stepping[i] else 0.0
+        flags[0, i], flags[1, i] = ended, stepping[i] and not ended and S[i, E.S_K] >= steps
+        flags[2, i] = S[i, E.S_STATUS] == E.DIVERGED
 
 
 class TelescopeMountVectorEnv(VectorEnv):
@@ -37,18 +50,16 @@ class TelescopeMountVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, scenario="mount", overrides: dict | None = None,
                  torque_limit: float = TORQUE_LIMIT, both_axes: bool = False, render_mode: str | None = None,
                  max_episode_steps: int | None = None, **kwargs):
-        from adrc_mj import engine
-
         check_number("num_envs", num_envs, 1, integer=True)
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not allowed in the vector env: None (render a single "
                              f"TelescopeMountEnv)")
         scn = env_scenario(scenario, overrides, kwargs, torque_limit, both_axes)
-        self._e, self.scenario, self.both_axes = engine, scn, bool(both_axes)
+        self.scenario, self.both_axes = scn, bool(both_axes)
         self.num_envs = int(num_envs)
         self.torque_limit = scn.mount.torque_limit
         self.render_mode = None
-        self.engine = engine.MountEngine([scn] * self.num_envs)
+        self.engine = E.MountEngine([scn] * self.num_envs)
         self._steps = int(round(scn.T / scn.mount.Ts))
         if max_episode_steps is not None:
             self._steps = min(self._steps, int(max_episode_steps))
@@ -60,8 +71,8 @@ class TelescopeMountVectorEnv(VectorEnv):
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / scn.mount.Ts)))
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
         self._done = np.zeros(self.num_envs, dtype=np.bool_)
-        self._state_cols = [engine.S_E, engine.S_Q, engine.S_Q_LOAD, engine.S_TAU_APPLIED, engine.S_TAU_FR,
-                            engine.S_TAU_D]  # the engine's columns of _STATE_INFO
+        self._masks = ["_" + key for key in (*E.READOUT, "diverged")]
+        self._cols = np.array(E.observation_columns(self.both_axes))
 
     def _reset_ids(self, ids) -> None:
         self.engine.reset(ids, seeds=[int(self._rngs[i].integers(2**63)) for i in ids])
@@ -77,13 +88,11 @@ class TelescopeMountVectorEnv(VectorEnv):
                                  f"({self.num_envs})")
             self._rngs = [np.random.default_rng(s) for s in seeds]
         self._reset_ids(np.arange(self.num_envs))
-        return self._obs(), {"t": np.zeros(self.num_envs), "_t": np.ones(self.num_envs, dtype=np.bool_)}
-
-    def _obs(self) -> np.ndarray:
-        return self.engine.observation(self.both_axes).copy()
+        return (self.engine.observation(self.both_axes),
+                {"t": np.zeros(self.num_envs), "_t": np.ones(self.num_envs, dtype=np.bool_)})
 
     def step(self, actions):
-        E, eng = self._e, self.engine
+        eng = self.engine
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions of shape {a.shape} are not allowed: {self.action_space.shape} "
@@ -91,25 +100,20 @@ class TelescopeMountVectorEnv(VectorEnv):
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite; got " + str(a[~np.isfinite(a)][:3]))
         stepping = ~self._done  # gymnasium's NEXT_STEP autoreset: the copies that ended reset, and do not step
-        resetting = not stepping.all()
-        if resetting:
+        mask = None
+        if self._done.any():
             self._reset_ids(np.flatnonzero(self._done))
-        cmd = a[:, 0] * self.torque_limit
-        cmd_el = a[:, 1] * self.torque_limit if self.both_axes else None
-        eng.step(cmd, cmd_el, stepping if resetting else None)
-        S = eng.S
-        status = S[:, E.S_STATUS]
-        info = self._info(stepping)
-        reward = np.where(stepping, np.abs(info["e"]) * -ARCSEC, 0.0)
-        terminated = stepping & (status != E.OK)
-        truncated = stepping & ~terminated & (S[:, E.S_K] >= self._steps)
+            mask = stepping
+        eng.step(a[:, 0] * self.torque_limit, a[:, 1] * self.torque_limit if self.both_axes else None, mask)
+        n = self.num_envs
+        values, obs, reward = np.empty((len(E.READOUT), n)), np.empty((n, len(self._cols))), np.empty(n)
+        flags = np.empty((3, n), dtype=np.bool_)
+        _returns(eng.S, eng.Ts, self._steps, stepping, self._cols, values, obs, reward, flags)
+        terminated, truncated, diverged = flags
         self._done = terminated | truncated
-        return self._obs(), reward, terminated, truncated, info
+        info = dict(zip(E.READOUT, values), diverged=diverged)
+        info.update(dict.fromkeys(self._masks, stepping))
+        return obs, reward, terminated, truncated, info
 
-    def _info(self, stepping) -> dict:
-        E, eng = self._e, self.engine
-        S = eng.S
-        info = dict(zip(_STATE_INFO, S[:, self._state_cols].T))  # one gather: rows of a fresh (6, n) array
-        info.update(t=S[:, E.S_K] * eng.Ts, **eng.costs(), diverged=S[:, E.S_STATUS] == E.DIVERGED)
-        info.update({"_" + key: stepping for key in _INFO})
-        return info
+    def close_extras(self, **kwargs) -> None:
+        self.engine.close()

@@ -161,3 +161,103 @@ def test_a_run_that_stops_early_does_not_hold_up_the_others():
     bad, good = replay_many(runs, record=True)
     assert bad.status == "diverged" and good.status == "ok"
     assert len(good.t) == 8000 and len(bad.t) < 8000
+
+
+def _stepping_engines(n=5):
+    """Two identical engines of mixed plants and seeds, encoder noise on (its refill comes after 1002 periods)."""
+    from adrc_mj.engine import MountEngine
+    from adrc_mj.replay import replay_scenario
+
+    overrides = [SHORT, {**SHORT, "mount.tau_i": 3e-4}, {**SHORT, "mount.disturbance.amplitude": 0.5},
+                 {**SHORT, "mount.torque_limit": 20.0}, SHORT]
+    scns = [replay_scenario("mount", overrides[i % 5]) for i in range(n)]
+    engines = [MountEngine(scns, stop_on_divergence=False) for _ in range(2)]
+    for eng in engines:
+        eng.reset(seeds=range(100, 100 + n))
+    return engines
+
+
+def _commands(k, n):
+    return 30.0 * np.sin(0.01 * k + np.arange(n))  # beyond the 20 N m limit of one plant: saturation too
+
+
+def _within(seconds, fn):
+    """Run ``fn`` on a helper thread with a deadline: a period that waits for a pool thread forever fails the
+    test instead of hanging the suite (compiled code does not return to the interpreter to be interrupted)."""
+    import threading
+
+    t = threading.Thread(target=fn, daemon=True)
+    t.start()
+    t.join(timeout=seconds)
+    assert not t.is_alive(), f"still running after {seconds} s: a period waits for a pool thread"
+
+
+def test_a_period_shared_by_the_pool_is_bit_for_bit_one_thread():
+    from adrc_mj import engine as E
+
+    if E.numba.get_num_threads() < 2:
+        pytest.skip("one core: no pool")
+    pooled, alone = _stepping_engines()
+
+    def run():
+        mask = np.ones(5, dtype=bool)
+        for k in range(1100):
+            mask[k % 5] = k % 7 != 0  # some simulations sit out some periods
+            pooled.step(_commands(k, 5), mask=mask)
+            E.set_threads(1)
+            try:
+                alone.step(_commands(k, 5), mask=mask)
+            finally:
+                E.set_threads(None)
+
+    _within(120, run)
+    assert pooled._pool and not alone._pool
+    assert np.array_equal(pooled.S, alone.S) and (pooled.S[:, E.S_K] > 900).all()
+    pooled.close()
+
+
+def test_the_caller_takes_the_whole_period_when_no_pool_thread_comes():
+    # a pool thread that the OS holds back (or one that is gone) must never hang the step
+    from adrc_mj import engine as E
+
+    orphan, alone = _stepping_engines()
+    orphan.close()  # no pool thread left, yet the period opens for one
+    args = (orphan._ctl, orphan.P, orphan.S, orphan.A, orphan.I, orphan.noise, orphan._cmd, orphan._cmd_el,
+            orphan._active)
+    orphan._ctl[E._TAKE] = 2
+    out = []
+    for k in range(20):
+        _within(60, lambda: out.append(E._plant(*args, _commands(k, 5), orphan._no_el, orphan._all, True)))
+        E.set_threads(1)
+        try:
+            alone.step(_commands(k, 5))
+        finally:
+            E.set_threads(None)
+    assert out == [0] * 20 and np.array_equal(orphan.S, alone.S)
+
+
+def test_closing_or_dropping_an_engine_stops_its_pool_threads():
+    import gc
+    import threading
+
+    from adrc_mj import engine as E
+
+    if E.numba.get_num_threads() < 2:
+        pytest.skip("one core: no pool")
+
+    def pool_threads():
+        return [t for t in threading.enumerate() if t.name.startswith("adrc_mj-step")]
+
+    before = len(pool_threads())
+    vec = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    _within(60, lambda: vec.step(np.zeros((4, 1))))
+    assert len(pool_threads()) == before + E.numba.get_num_threads() - 1
+    vec.close()
+    assert len(pool_threads()) == before
+    eng, _ = _stepping_engines()
+    _within(60, lambda: eng.step(np.zeros(5)))
+    assert len(pool_threads()) > before
+    del eng, _
+    gc.collect()
+    assert len(pool_threads()) == before
