@@ -4,6 +4,7 @@ import os
 import warnings
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 
@@ -163,18 +164,26 @@ def test_a_run_that_stops_early_does_not_hold_up_the_others():
     assert len(good.t) == 8000 and len(bad.t) < 8000
 
 
-def _stepping_engines(n=5):
-    """Two identical engines of mixed plants and seeds, encoder noise on (its refill comes after 1002 periods)."""
-    from adrc_mj.engine import MountEngine
+def _scenarios(n=5):
+    """Mixed plants, encoder noise on (its refill comes after 1002 periods)."""
     from adrc_mj.replay import replay_scenario
 
     overrides = [SHORT, {**SHORT, "mount.tau_i": 3e-4}, {**SHORT, "mount.disturbance.amplitude": 0.5},
                  {**SHORT, "mount.torque_limit": 20.0}, SHORT]
-    scns = [replay_scenario("mount", overrides[i % 5]) for i in range(n)]
-    engines = [MountEngine(scns, stop_on_divergence=False) for _ in range(2)]
+    return [replay_scenario("mount", overrides[i % 5]) for i in range(n)]
+
+
+def _engines(scns, copies=2):
+    from adrc_mj.engine import MountEngine
+
+    engines = [MountEngine(scns, stop_on_divergence=False) for _ in range(copies)]
     for eng in engines:
-        eng.reset(seeds=range(100, 100 + n))
+        eng.reset(seeds=range(100, 100 + len(scns)))
     return engines
+
+
+def _stepping_engines(n=5):
+    return _engines(_scenarios(n))
 
 
 def _commands(k, n):
@@ -192,28 +201,54 @@ def _within(seconds, fn):
     assert not t.is_alive(), f"still running after {seconds} s: a period waits for a pool thread"
 
 
-def test_a_period_shared_by_the_pool_is_bit_for_bit_one_thread():
+def test_a_period_shared_by_the_pool_is_bit_for_bit_each_simulation_alone():
+    # masks, saturation and the encoder-noise refill included
     from adrc_mj import engine as E
 
     if E.numba.get_num_threads() < 2:
         pytest.skip("one core: no pool")
-    pooled, alone = _stepping_engines()
+    scns = _scenarios()
+    (pooled,) = _engines(scns, 1)
+    singles = [_engines([scn], 1)[0] for scn in scns]
+    for i, eng in enumerate(singles):
+        eng.reset(seeds=[100 + i])
 
     def run():
         mask = np.ones(5, dtype=bool)
         for k in range(1100):
             mask[k % 5] = k % 7 != 0  # some simulations sit out some periods
-            pooled.step(_commands(k, 5), mask=mask)
-            E.set_threads(1)
-            try:
-                alone.step(_commands(k, 5), mask=mask)
-            finally:
-                E.set_threads(None)
+            cmd = _commands(k, 5)
+            pooled.step(cmd, mask=mask)
+            for i in np.flatnonzero(mask):
+                singles[i].step(cmd[i:i + 1])
 
     _within(120, run)
-    assert pooled._pool and not alone._pool
-    assert np.array_equal(pooled.S, alone.S) and (pooled.S[:, E.S_K] > 900).all()
+    assert pooled._pool and (pooled.S[:, E.S_K] > 900).all()
+    for i, eng in enumerate(singles):
+        assert not eng._pool and np.array_equal(pooled.S[i], eng.S[0])
+        for field in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "time"):
+            assert np.array_equal(getattr(pooled.datas[i], field), getattr(eng.datas[0], field)), field
     pooled.close()
+
+
+def test_a_warning_in_a_shared_period_fails_its_own_simulation_only():
+    from adrc_mj import engine as E
+    from adrc_mj.replay import replay_scenario
+
+    huge = replay_scenario("mount", {"T": 5.4, "mount.disturbance.amplitude": 1e300})
+    fine = _scenarios(1)[0]
+    (eng,), alone = _engines([fine, huge, fine], 1), [_engines([fine], 1)[0] for _ in range(2)]
+    alone[1].reset(seeds=[102])  # simulation 2's seed in the batch
+    with pytest.warns(RuntimeWarning, match="simulation 1: MuJoCo warned"):
+        for k in range(20):
+            cmd = _commands(k, 3)
+            eng.step(cmd)
+            alone[0].step(cmd[:1])
+            alone[1].step(cmd[2:])
+    assert list(eng.S[:, E.S_STATUS]) == [E.OK, E.FAILED, E.OK]
+    assert "unstable" in eng.failure(1) and eng.datas[1].warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+    assert not eng.datas[0].warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+    assert np.array_equal(eng.S[0], alone[0].S[0]) and np.array_equal(eng.S[2], alone[1].S[0])
 
 
 def test_the_caller_takes_the_whole_period_when_no_pool_thread_comes():
@@ -221,10 +256,10 @@ def test_the_caller_takes_the_whole_period_when_no_pool_thread_comes():
     from adrc_mj import engine as E
 
     orphan, alone = _stepping_engines()
-    orphan.close()  # no pool thread left, yet the period opens for one
+    orphan._pooled()
+    E._stop_pool(orphan._ctl, orphan._pool)  # no pool thread left, yet each period opens for one
     args = (orphan._ctl, orphan.P, orphan.S, orphan.A, orphan.I, orphan.noise, orphan._cmd, orphan._cmd_el,
             orphan._active)
-    orphan._ctl[E._TAKE] = 2
     out = []
     for k in range(20):
         _within(60, lambda: out.append(E._plant(*args, _commands(k, 5), orphan._no_el, orphan._all, True)))
