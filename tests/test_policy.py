@@ -76,3 +76,24 @@ def test_call_order_and_bad_input_are_errors():
         ADRCPolicy("eso3", 80.0, Ts=0.0)
     with pytest.raises(ValueError, match="not Hurwitz"):
         ADRCPolicy("am-reso", 200.0, omega_r=46.9)  # inside AM RESO's unstable band
+
+
+def test_a_batch_refuses_bad_observations_and_names_the_controller_that_diverged():
+    pol = ADRCPolicy("reso", 80.0, n=3)
+    obs = np.zeros((3, 5))
+    with pytest.raises(ValueError, match="shape"):
+        pol(np.zeros((2, 5)))
+    bad = obs.copy()
+    bad[1, 2] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        pol(bad)
+    assert not pol._pending.any() and pol.k == 0  # refused before anything was done
+    big = obs.copy()
+    big[2, 0] = 1e308  # an encoder reading whose command overflows
+    with pytest.raises(FloatingPointError, match="in controller 2"):
+        pol(big)
+    fresh, single = ADRCPolicy("reso", 80.0, n=3), ADRCPolicy("reso", 80.0)
+    obs[:, 0] = [1e-5, 2e-5, 3e-5]
+    action = fresh(obs)
+    assert action.shape == (3, 1) and single(obs[1]).shape == (1,)
+    assert action[1, 0] == ADRCPolicy("reso", 80.0)(obs[1])[0] != action[2, 0]  # each its own observation
