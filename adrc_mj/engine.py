@@ -724,8 +724,9 @@ class MountEngine:
 
     def _pooled(self) -> bool:
         """Start (or resize) the pool that shares step()'s periods: a thread for each of numba's threads beyond
-        the caller's (:func:`set_threads`), none for a single simulation."""
-        want = numba.get_num_threads() - 1 if self.n >= 2 else 0
+        the caller's (:func:`set_threads`), but no more than one per 8 simulations (a share must outweigh its
+        hand-over, and idle threads yield cores that others may want), and none for a single simulation."""
+        want = min(numba.get_num_threads() - 1, max(1, self.n // 8)) if self.n >= 2 else 0
         if len(self._pool) != want:
             self.close()
             self._ctl[:] = 0

@@ -287,7 +287,7 @@ def test_closing_or_dropping_an_engine_stops_its_pool_threads():
     vec = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point")
     vec.reset(seed=0)
     _within(60, lambda: vec.step(np.zeros((4, 1))))
-    assert len(pool_threads()) == before + E.numba.get_num_threads() - 1
+    assert len(pool_threads()) == before + 1  # 4 simulations: one pool thread however many cores
     vec.close()
     assert len(pool_threads()) == before
     eng, _ = _stepping_engines()
