@@ -169,13 +169,21 @@ def _close_view(display):
     return proc, out, err
 
 
+def _mujoco_close_race(proc, err) -> bool:
+    """The crash of MuJoCo 4.1's viewer race: a segmentation fault in a thread that was inside a call into the
+    viewer (``lock``, ``sync`` or ``set_images``, from the view's frame or its overlay thread) when the window's
+    own thread freed the viewer (faulthandler names the crashed thread "Current thread")."""
+    crashed = err.partition("Current thread")[2].split("\n\n")[0]
+    return proc.returncode == -11 and bool(re.search(r"adrc_mj/viewer\.py\", line \d+ in (show|_run)", crashed))
+
+
 def test_closing_the_window_ends_the_view_cleanly(display):
-    # MuJoCo 4.1's viewer frees itself when its window closes, even while an overlay request (set_images) still
-    # waits on it: about one close in twenty on Xvfb then ends in a segmentation fault inside set_images, a race
-    # in MuJoCo (docs/video.md). That crash, and only it, is tried again; any other failure fails
+    # MuJoCo 4.1's viewer frees itself when its window closes, even while another thread is inside a call into it
+    # (waiting on its lock, syncing or handing over the overlay): about one close in twenty on Xvfb then ends in a
+    # segmentation fault, a race in MuJoCo (docs/video.md). That crash, and only it, is tried again
     for _ in range(3):
         proc, out, err = _close_view(display)
-        if not (proc.returncode == -11 and "in set_images" in err):
+        if not _mujoco_close_race(proc, err):
             break
     assert proc.returncode == 0, err
     assert "Traceback" not in err
