@@ -433,17 +433,15 @@ def _plant(ctl, P, S, A, I, noise, cmd, cmd_el, active, cmd_in, cmd_el_in, mask,
             return -1 - i
     cmd[:] = cmd_in
     cmd_el[:] = cmd_el_in
-    if pooled:  # the buffers are written before the counters open the period (release), and read after (acquire)
-        _store(ctl, _DONE, 0)
-        _store(ctl, _NEXT, 0)
+    # the buffers are written before the counters open the period (release), and read after (acquire); without a
+    # pool the caller takes every simulation itself
+    _store(ctl, _DONE, 0)
+    _store(ctl, _NEXT, 0)
+    if pooled:
         _fetch_add(ctl, _GEN, 1)
-        _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active)
-        while _load(ctl, _DONE) < n:  # the pool's last simulations; yield, in case its thread waits for this core
-            _sched_yield()
-    else:
-        for i in range(n):
-            if active[i]:
-                _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+    _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active)
+    while _load(ctl, _DONE) < n:  # the pool's last simulations; yield, in case its thread waits for this core
+        _sched_yield()
     failed = 0
     for i in range(n):
         if active[i] and S[i, S_STATUS] == FAILED:
@@ -629,6 +627,7 @@ class MountEngine:
         # step()'s buffers, which the pool's threads read: commands, the simulations that step, the counters
         self._cmd, self._cmd_el, self._active = np.zeros(n), np.full(n, np.nan), np.zeros(n, dtype=np.bool_)
         self._all, self._ctl = np.ones(n, dtype=np.bool_), np.zeros(32, dtype=np.int64)
+        self._ctl[_TAKE] = n  # no pool yet: the caller takes the whole period at once
         self._pool: list[threading.Thread] = []
         self._stop_pool = None
         self.reset()
