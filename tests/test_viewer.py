@@ -141,12 +141,17 @@ def test_view_shows_the_mount_and_overlay_in_real_time_and_exits_0(display):
     try:
         _, box, first = _wait_for_overlay(display, proc)
         assert first.std() > 20 and len(np.unique(first.reshape(-1, 3), axis=0)) > 1000  # a scene, not a blank
-        time.sleep(1.0)
-        later = _screenshot(display, box)
         h, w, _ = first.shape
-        # the scene below the overlay's boxes changes: the exaggerated fork turns (the view is synced)
+        # the scene below the overlay's boxes changes: the exaggerated fork turns (the view is synced). Looked at
+        # for up to 3 s of the 5 s run: on a loaded CPU Mesa draws a few frames a second, and how far the fork
+        # turns in one second depends on where the reference is in its swing
         scene = (slice(h // 3, 3 * h // 4), slice(w // 3, 2 * w // 3))
-        assert np.abs(later[scene].astype(int) - first[scene]).max(axis=2).mean() > 2.0
+        change = 0.0
+        for _ in range(12):
+            time.sleep(0.25)
+            later = _screenshot(display, box)
+            change = max(change, np.abs(later[scene].astype(int) - first[scene]).max(axis=2).mean())
+        assert change > 2.0
         out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
