@@ -11,12 +11,9 @@ costs; full traces are kept only when asked for. Each simulation runs on its own
 time, so a batch gives every simulation bit for bit what it gets alone, on any number of threads.
 
 Threads: ``run`` (whole runs, chunks of :data:`CHUNK` periods) spreads the simulations over ``numba.prange``.
-``step`` (one period, what the vector env calls) shares each period between the caller's thread and a small pool
-of its own, whose threads wait by yielding the core rather than sleeping: a period of 64 simulations takes about
-0.17 ms, and OpenMP's sleeping threads took longer to wake than they saved (0.43-0.50 ms a step against 0.46 ms on
-one thread), while its spinning ones stalled the step whenever another process held the second core (1.1-1.5 ms).
-The threads take a few simulations at a time off a shared counter, so one that the OS holds back delays those,
-never the period: the caller takes whatever is left.
+``step`` (one period, what the vector env calls) and a batched policy's step are too short for that (a period of 64
+simulations takes about 0.17 ms): they share their work between the caller's thread and the process's worker pool
+(:mod:`adrc_mj.pool`, :data:`POOL`), each thread a contiguous share of the simulations or controllers.
 
 Why not ``mujoco.batch``: LuGre must act between the substeps, so a batch driven from Python pays a ``Batch.step``
 call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; calling ``mj_step``
@@ -36,9 +33,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-import threading
 import warnings
-import weakref
 from pathlib import Path
 
 import mujoco
@@ -48,6 +43,7 @@ from llvmlite import binding as _llvm
 from numba import types
 from numba.extending import intrinsic
 
+from . import pool
 from .friction import lugre_update
 from .metrics import ARCSEC
 
@@ -96,38 +92,6 @@ def _void(typingctx, addr):
         return builder.inttoptr(args[0], context.get_value_type(types.voidptr))
     return types.voidptr(types.uintp), codegen
 
-
-def _slot(context, builder, sig, args):
-    return builder.gep(context.make_array(sig.args[0])(context, builder, args[0]).data, [args[1]])
-
-
-_I64 = types.Array(types.int64, 1, "C")
-
-
-@intrinsic
-def _load(typingctx, ctl, idx):  # atomic: another thread writes it
-    def codegen(context, builder, sig, args):
-        return builder.load_atomic(_slot(context, builder, sig, args), "acquire", 8)
-    return types.int64(_I64, types.intp), codegen
-
-
-@intrinsic
-def _store(typingctx, ctl, idx, value):
-    def codegen(context, builder, sig, args):
-        builder.store_atomic(args[2], _slot(context, builder, sig, args), "release", 8)
-        return context.get_dummy_value()
-    return types.void(_I64, types.intp, types.int64), codegen
-
-
-@intrinsic
-def _fetch_add(typingctx, ctl, idx, value):
-    def codegen(context, builder, sig, args):
-        return builder.atomic_rmw("add", _slot(context, builder, sig, args), args[2], "acq_rel")
-    return types.int64(_I64, types.intp, types.int64), codegen
-
-
-_sched_yield = types.ExternalFunction("sched_yield", types.int32())  # libc's, as the process has it
-_usleep = types.ExternalFunction("usleep", types.int32(types.uint32))
 
 # ---------------------------------------------------------------------------------------------- row layouts
 # Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
@@ -381,67 +345,121 @@ def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
         _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
 
 
-# One control period of a batch, shared between the caller's thread and the pool's (``_plant_serve``): each thread
-# takes the next few simulations off a counter until none is left, so a thread that the OS holds back (a shared
-# machine) delays a few simulations, not half the batch. Slots of ``ctl``, a cache line apart: the period's
-# generation (and, beside it, how many simulations a thread takes at a time), the next simulation to take, the
-# simulations done, the stop flag.
-_GEN, _TAKE, _NEXT, _DONE, _STOP = 0, 1, 8, 16, 24
-#: an idle pool thread calls sched_yield this many times (about 5 ms here: a vector env's steps come closer than
-#: that), then sleeps 10 ms at a time (the caller never waits for a sleeping thread: it takes the whole period)
-_SPINS, _NAP_US = 20000, 10000
+# Jobs for the worker pool (:mod:`adrc_mj.pool`): the caller writes the addresses of its arrays (all C-contiguous)
+# into the pool's job table, and every thread rebuilds them from there. A period of the plant, or a step of the
+# batched policy; the slots of the table after its kind, item count and chunk size:
+_PLANT, _POLICY = 0, 1
+(_J_P, _J_S, _J_A, _J_I, _J_NOISE, _J_NOISE_COLS, _J_CMD, _J_CMD_EL, _J_ACTIVE) = range(3, 12)
+(_J_C, _J_X, _J_M, _J_OM, _J_W, _J_OBS, _J_OBS_COLS, _J_KNOWN, _J_LIMITS, _J_OUT) = range(3, 13)
+#: the fewest controllers in one chunk of a policy step: one takes about 0.13 us, and two threads took 4.2 us for
+#: 64 in chunks of 32 against 5.1 us in chunks of 16 (8.3 us alone)
+_POLICY_CHUNK = 8
 
 
 @_jit
-def _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active):
-    n, done, take = P.shape[0], 0, _load(ctl, _TAKE)
+def _plant_items(P, S, A, I, noise, cmd, cmd_el, active, lo, hi):
+    for i in range(lo, hi):
+        if active[i]:
+            _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
+
+
+@_jit
+def _policy_items(C, X, OM, W, obs, known, limits, out, lo, hi):
+    for i in range(lo, hi):
+        if known[i]:
+            _ctrl_update(C, X, OM, W, i, obs[i, 4])
+        else:  # written once: the flags of all controllers share a cache line, which the threads must not pass on
+            known[i] = True
+        out[i] = _ctrl_torque(C, i, obs[i, 0], obs[i, 1], obs[i, 2]) / limits[i]
+
+
+@_jit
+def _f64s(job, slot, shape):
+    return numba.carray(_void(job[slot]), shape, np.float64)
+
+
+@_jit
+def _bools(job, slot, n):
+    return numba.carray(_void(job[slot]), (n,), np.bool_)
+
+
+@_jit
+def _work(ctl, job, t):
+    """Thread t (the caller 0, the workers 1, 2, ...): take chunks of the open job until none is left."""
     while True:
-        i0 = _fetch_add(ctl, _NEXT, take)
-        if i0 >= n:
-            break
-        for i in range(i0, min(i0 + take, n)):
-            if active[i]:
-                _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
-            done += 1
-    _fetch_add(ctl, _DONE, done)
-
-
-@_jit
-def _plant_serve(ctl, P, S, A, I, noise, cmd, cmd_el, active):
-    """A pool thread: take part in every period that the caller opens, until the stop flag."""
-    seen, idle = 0, 0  # the generation the pool starts at: a period opened before this thread ran is still new
-    while _load(ctl, _STOP) == 0:
-        gen = _load(ctl, _GEN)
-        if gen != seen:
-            seen, idle = gen, 0
-            _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active)
-        elif idle < _SPINS:
-            idle += 1
-            _sched_yield()
+        c = pool.take(ctl, t)
+        if c < 0:
+            return
+        n, size = job[1], job[2]
+        lo, hi = c * size, min(n, (c + 1) * size)
+        if job[0] == _PLANT:
+            _plant_items(_f64s(job, _J_P, (n, NP)), _f64s(job, _J_S, (n, NS)),
+                         numba.carray(_void(job[_J_A]), (n, 7), np.uintp),
+                         numba.carray(_void(job[_J_I]), (11,), np.int64),
+                         _f64s(job, _J_NOISE, (n, job[_J_NOISE_COLS])), _f64s(job, _J_CMD, (n,)),
+                         _f64s(job, _J_CMD_EL, (n,)), _bools(job, _J_ACTIVE, n), lo, hi)
         else:
-            _usleep(_NAP_US)
+            m = job[_J_M]
+            _policy_items(_f64s(job, _J_C, (n, NC)), _f64s(job, _J_X, (n, m)), _f64s(job, _J_OM, (n, m + 3, m + 2)),
+                          _f64s(job, _J_W, (n, m + 3)), _f64s(job, _J_OBS, (n, job[_J_OBS_COLS])),
+                          _bools(job, _J_KNOWN, n), _f64s(job, _J_LIMITS, (n,)), _f64s(job, _J_OUT, (n,)), lo, hi)
+        pool.done(ctl)
 
 
 @_jit
-def _plant(ctl, P, S, A, I, noise, cmd, cmd_el, active, cmd_in, cmd_el_in, mask, pooled):
-    """One period of the running simulations in ``mask``. Returns -1 - i if simulation i needs encoder noise first
-    (nothing stepped), else how many simulations failed (MuJoCo warned) in this period."""
+def _serve(ctl, job, t):
+    """Worker t: take part in every job that a caller opens, until the stop word."""
+    seen, idle = -1, 0
+    while pool.load(ctl, pool.STOP) == 0:
+        seq = pool.joinable(ctl, t, seen)
+        if seq >= 0:
+            seen, idle = seq, 0
+            _work(ctl, job, t)
+        elif idle < pool.SPINS:
+            idle += 1
+            pool.sched_yield()
+        else:
+            pool.usleep(pool.NAP_US)
+
+
+#: the process's workers (:mod:`adrc_mj.pool`), shared by every engine and batched policy
+POOL = pool.Pool(_serve)
+
+
+@_jit
+def _open(ctl, job, kind, n, chunks):
+    """Write the table's head; the caller then writes its arrays and calls :func:`_share`."""
+    size = -(-n // chunks)
+    job[0], job[1], job[2] = kind, n, size
+    return -(-n // size)
+
+
+@_jit
+def _share(ctl, job, chunks, workers):
+    pool.open_job(ctl, chunks, workers + 1)
+    _work(ctl, job, 0)
+    pool.close_job(ctl, chunks)
+
+
+@_jit
+def _plant(ctl, job, workers, P, S, A, I, noise, active, cmd, cmd_el, mask):
+    """One period of the running simulations in ``mask``, on the pool when it has workers and is free. Returns
+    -1 - i if simulation i needs encoder noise first (nothing stepped), else how many simulations failed (MuJoCo
+    warned) in this period."""
     n = P.shape[0]
     for i in range(n):
         active[i] = mask[i] and S[i, S_STATUS] == OK
         if active[i] and P[i, P_ENC_NOISE] != 0.0 and S[i, S_NOISE_I] >= noise.shape[1]:
             return -1 - i
-    cmd[:] = cmd_in
-    cmd_el[:] = cmd_el_in
-    # the buffers are written before the counters open the period (release), and read after (acquire); without a
-    # pool the caller takes every simulation itself
-    _store(ctl, _DONE, 0)
-    _store(ctl, _NEXT, 0)
-    if pooled:
-        _fetch_add(ctl, _GEN, 1)
-    _plant_share(ctl, P, S, A, I, noise, cmd, cmd_el, active)
-    while _load(ctl, _DONE) < n:  # the pool's last simulations; yield, in case its thread waits for this core
-        _sched_yield()
+    chunks = pool.chunks_for(n, workers, 1)
+    if chunks > 1 and pool.acquire(ctl):
+        chunks = _open(ctl, job, _PLANT, n, chunks)
+        job[_J_P], job[_J_S], job[_J_A], job[_J_I] = P.ctypes.data, S.ctypes.data, A.ctypes.data, I.ctypes.data
+        job[_J_NOISE], job[_J_NOISE_COLS] = noise.ctypes.data, noise.shape[1]
+        job[_J_CMD], job[_J_CMD_EL], job[_J_ACTIVE] = cmd.ctypes.data, cmd_el.ctypes.data, active.ctypes.data
+        _share(ctl, job, chunks, workers)
+    else:
+        _plant_items(P, S, A, I, noise, cmd, cmd_el, active, 0, n)
     failed = 0
     for i in range(n):
         if active[i] and S[i, S_STATUS] == FAILED:
@@ -450,12 +468,7 @@ def _plant(ctl, P, S, A, I, noise, cmd, cmd_el, active, cmd_in, cmd_el_in, mask,
 
 
 @_jit
-def _pool_stop(ctl):
-    _store(ctl, _STOP, 1)
-
-
-@_jit
-def _policy(C, X, OM, W, obs, applied_known, limits, out):
+def _policy(ctl, job, workers, C, X, OM, W, obs, known, limits, out):
     """The batched ADRCPolicy: feed each observer the applied torque of the last period, then eq. (3), as a
     fraction of each controller's torque limit. Returns -1; or i if observation i is not finite (then nothing is
     done); or N + i if controller i diverged (its estimate or command is not finite)."""
@@ -464,15 +477,19 @@ def _policy(C, X, OM, W, obs, applied_known, limits, out):
         for j in range(5):
             if not abs(obs[i, j]) < math.inf:
                 return i
-    bad = -1
+    chunks = pool.chunks_for(n, workers, _POLICY_CHUNK)
+    if chunks > 1 and pool.acquire(ctl):
+        chunks = _open(ctl, job, _POLICY, n, chunks)
+        job[_J_C], job[_J_X], job[_J_M], job[_J_OM] = C.ctypes.data, X.ctypes.data, X.shape[1], OM.ctypes.data
+        job[_J_W], job[_J_OBS], job[_J_OBS_COLS] = W.ctypes.data, obs.ctypes.data, obs.shape[1]
+        job[_J_KNOWN], job[_J_LIMITS], job[_J_OUT] = known.ctypes.data, limits.ctypes.data, out.ctypes.data
+        _share(ctl, job, chunks, workers)
+    else:
+        _policy_items(C, X, OM, W, obs, known, limits, out, 0, n)
     for i in range(n):
-        if applied_known[i]:
-            _ctrl_update(C, X, OM, W, i, obs[i, 4])
-        out[i] = _ctrl_torque(C, i, obs[i, 0], obs[i, 1], obs[i, 2]) / limits[i]
-        applied_known[i] = True
-        if bad < 0 and (C[i, C_STATUS] != OK or not abs(C[i, C_F_HAT]) < math.inf):
-            bad = n + i
-    return bad
+        if C[i, C_STATUS] != OK or not abs(C[i, C_F_HAT]) < math.inf:
+            return n + i
+    return -1
 
 
 @_jit
@@ -624,12 +641,7 @@ class MountEngine:
         self._rngs: list = [None] * n
         self.R = np.zeros((n, len(SIGNALS), int(record)))
         self._no_el = np.full(n, np.nan)
-        # step()'s buffers, which the pool's threads read: commands, the simulations that step, the counters
-        self._cmd, self._cmd_el, self._active = np.zeros(n), np.full(n, np.nan), np.zeros(n, dtype=np.bool_)
-        self._all, self._ctl = np.ones(n, dtype=np.bool_), np.zeros(32, dtype=np.int64)
-        self._ctl[_TAKE] = n  # no pool yet: the caller takes the whole period at once
-        self._pool: list[threading.Thread] = []
-        self._stop_pool = None
+        self._active, self._all = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_)  # step()'s masks
         self.reset()
 
     @property
@@ -714,36 +726,12 @@ class MountEngine:
         cmd = np.ascontiguousarray(cmd, dtype=np.float64).reshape(self.n)
         cmd_el = self._no_el if cmd_el is None else np.ascontiguousarray(cmd_el, dtype=np.float64).reshape(self.n)
         mask = self._all if mask is None else np.ascontiguousarray(mask, dtype=np.bool_).reshape(self.n)
-        pooled = self._pooled()
-        while (r := _plant(self._ctl, self.P, self.S, self.A, self.I, self.noise, self._cmd, self._cmd_el,
-                           self._active, cmd, cmd_el, mask, pooled)) < 0:
+        workers = POOL.size()
+        while (r := _plant(POOL.ctl, POOL.job, workers, self.P, self.S, self.A, self.I, self.noise, self._active,
+                           cmd, cmd_el, mask)) < 0:
             self._refill(-1 - r, 1)
         if r:
             self._warn(np.flatnonzero(self._active & (self.S[:, S_STATUS] == FAILED)))
-
-    def _pooled(self) -> bool:
-        """Start (or resize) the pool that shares step()'s periods: a thread for each of numba's threads beyond
-        the caller's (:func:`set_threads`), but no more than one per 8 simulations (a share must outweigh its
-        hand-over, and idle threads yield cores that others may want), and none for a single simulation."""
-        want = min(numba.get_num_threads() - 1, max(1, self.n // 8)) if self.n >= 2 else 0
-        if len(self._pool) != want:
-            self.close()
-            self._ctl[:] = 0
-            # two takes per thread: neighbouring rows on one thread, and a thread held back costs one take
-            self._ctl[_TAKE] = max(1, -(-self.n // (2 * (want + 1))))
-            args = (self._ctl, self.P, self.S, self.A, self.I, self.noise, self._cmd, self._cmd_el, self._active)
-            self._pool = [threading.Thread(target=_plant_serve, args=args, daemon=True, name=f"adrc_mj-step-{k}")
-                          for k in range(want)]
-            for t in self._pool:
-                t.start()
-            self._stop_pool = weakref.finalize(self, _stop_pool, self._ctl, self._pool)
-        return bool(want)
-
-    def close(self) -> None:
-        """Stop step()'s pool threads (they also stop when the engine is collected, and at exit)."""
-        if self._stop_pool is not None:
-            self._stop_pool()
-        self._pool = []
 
     def _warn(self, ids) -> None:
         for i in ids:
@@ -805,17 +793,11 @@ def observation_columns(both_axes: bool = False) -> list[int]:
     return [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])
 
 
-def _stop_pool(ctl, threads) -> None:
-    _pool_stop(ctl)
-    for t in threads:
-        t.join()
-
-
 def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray, limits: np.ndarray,
                 out: np.ndarray) -> int:
     """A batch of ADR controllers: torque commands for observations ``obs`` (N, >= 5) into ``out``, as fractions
     of ``limits``; see ``_policy`` for the returned code."""
-    return _policy(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, obs, applied_known, limits, out)
+    return _policy(POOL.ctl, POOL.job, POOL.size(), ctrl.C, ctrl.X, ctrl.OM, ctrl.W, obs, applied_known, limits, out)
 
 
 def policy_update(ctrl: ControllerRows, i: int, tau_applied: float) -> None:
@@ -832,5 +814,6 @@ def set_threads(nthread: int | None) -> None:
         raise ValueError(f"nthread={nthread!r} is not allowed: an integer from 1 to "
                          f"{numba.config.NUMBA_NUM_THREADS} (this machine's cores) or None")
     numba.set_num_threads(nthread)
+    POOL.resize(nthread - 1)
 
 

@@ -117,7 +117,7 @@ class ADRCPolicy:
 
     def __call__(self, observation) -> np.ndarray:
         """The action for an ``adrc_mj/TelescopeMount-v0`` observation, or a batch (see the class docstring)."""
-        obs = np.asarray(observation, dtype=np.float64)
+        obs = np.ascontiguousarray(observation, dtype=np.float64)  # the pool's threads read it by address
         single = obs.ndim == 1
         if single:
             obs = obs[None]

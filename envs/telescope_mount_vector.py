@@ -1,6 +1,8 @@
 """``adrc_mj/TelescopeMount-v0`` as a native gymnasium vector env: N mounts in one compiled engine."""
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from gymnasium import spaces
@@ -13,6 +15,19 @@ from adrc_mj.mount import TORQUE_LIMIT
 from adrc_mj.validation import check_number
 
 from .telescope_mount import env_scenario
+
+
+@numba.njit(cache=True)
+def _commands(actions, limit, cmd, cmd_el):
+    """The engine's torque commands (N m) from the actions: -1, or the first env whose action is not finite."""
+    for i in range(actions.shape[0]):
+        for j in range(actions.shape[1]):
+            if not abs(actions[i, j]) < math.inf:
+                return i
+        cmd[i] = actions[i, 0] * limit
+        if actions.shape[1] > 1:
+            cmd_el[i] = actions[i, 1] * limit
+    return -1
 
 
 @numba.njit(cache=True)
@@ -73,6 +88,7 @@ class TelescopeMountVectorEnv(VectorEnv):
         self._done = np.zeros(self.num_envs, dtype=np.bool_)
         self._masks = ["_" + key for key in (*E.READOUT, "diverged")]
         self._cols = np.array(E.observation_columns(self.both_axes))
+        self._cmd, self._cmd_el = np.zeros(self.num_envs), np.zeros(self.num_envs)
 
     def _reset_ids(self, ids) -> None:
         self.engine.reset(ids, seeds=[int(self._rngs[i].integers(2**63)) for i in ids])
@@ -97,23 +113,21 @@ class TelescopeMountVectorEnv(VectorEnv):
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions of shape {a.shape} are not allowed: {self.action_space.shape} "
                              f"(torque / torque_limit)")
-        if not np.isfinite(a).all():
-            raise ValueError("actions must be finite; got " + str(a[~np.isfinite(a)][:3]))
+        if (bad := _commands(a, self.torque_limit, self._cmd, self._cmd_el)) >= 0:
+            raise ValueError(f"actions must be finite; got {a[bad]} for env {bad}")
         stepping = ~self._done  # gymnasium's NEXT_STEP autoreset: the copies that ended reset, and do not step
         mask = None
         if self._done.any():
             self._reset_ids(np.flatnonzero(self._done))
             mask = stepping
-        eng.step(a[:, 0] * self.torque_limit, a[:, 1] * self.torque_limit if self.both_axes else None, mask)
+        eng.step(self._cmd, self._cmd_el if self.both_axes else None, mask)
         n = self.num_envs
         values, obs, reward = np.empty((len(E.READOUT), n)), np.empty((n, len(self._cols))), np.empty(n)
         flags = np.empty((3, n), dtype=np.bool_)
         _returns(eng.S, eng.Ts, self._steps, stepping, self._cols, values, obs, reward, flags)
         terminated, truncated, diverged = flags
         self._done = terminated | truncated
-        info = dict(zip(E.READOUT, values), diverged=diverged)
-        info.update(dict.fromkeys(self._masks, stepping))
+        info = dict.fromkeys(self._masks, stepping)
+        info.update(zip(E.READOUT, values))
+        info["diverged"] = diverged
         return obs, reward, terminated, truncated, info
-
-    def close_extras(self, **kwargs) -> None:
-        self.engine.close()

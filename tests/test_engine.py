@@ -223,12 +223,11 @@ def test_a_period_shared_by_the_pool_is_bit_for_bit_each_simulation_alone():
                 singles[i].step(cmd[i:i + 1])
 
     _within(120, run)
-    assert pooled._pool and (pooled.S[:, E.S_K] > 900).all()
+    assert E.POOL.size() >= 1 and (pooled.S[:, E.S_K] > 900).all()
     for i, eng in enumerate(singles):
-        assert not eng._pool and np.array_equal(pooled.S[i], eng.S[0])
+        assert np.array_equal(pooled.S[i], eng.S[0])
         for field in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "time"):
             assert np.array_equal(getattr(pooled.datas[i], field), getattr(eng.datas[0], field)), field
-    pooled.close()
 
 
 def test_a_warning_in_a_shared_period_fails_its_own_simulation_only():
@@ -251,48 +250,97 @@ def test_a_warning_in_a_shared_period_fails_its_own_simulation_only():
     assert np.array_equal(eng.S[0], alone[0].S[0]) and np.array_equal(eng.S[2], alone[1].S[0])
 
 
-def test_the_caller_takes_the_whole_period_when_no_pool_thread_comes():
-    # a pool thread that the OS holds back (or one that is gone) must never hang the step
+def test_the_caller_takes_the_whole_job_when_no_worker_comes():
+    # a worker that the OS holds back (or one that is gone) must never hang a period or a policy step
     from adrc_mj import engine as E
 
     orphan, alone = _stepping_engines()
-    orphan._pooled()
-    E._stop_pool(orphan._ctl, orphan._pool)  # no pool thread left, yet each period opens for one
-    args = (orphan._ctl, orphan.P, orphan.S, orphan.A, orphan.I, orphan.noise, orphan._cmd, orphan._cmd_el,
-            orphan._active)
-    out = []
-    for k in range(20):
-        _within(60, lambda: out.append(E._plant(*args, _commands(k, 5), orphan._no_el, orphan._all, True)))
-        E.set_threads(1)
-        try:
+    policy, single = ADRCPolicy("reso", 80.0, n=64), ADRCPolicy("reso", 80.0, n=64)
+    E.POOL.resize(0)  # no worker left, yet each job opens for one
+    try:
+        out, act, ref = [], np.empty(64), np.empty(64)
+        for k in range(20):
+            obs = np.tile([1e-5 * k, 2e-5, 0.0, 0.0, 0.1], (64, 1))
+            _within(60, lambda: out.append(E._plant(E.POOL.ctl, E.POOL.job, 1, orphan.P, orphan.S, orphan.A,
+                                                    orphan.I, orphan.noise, orphan._active, _commands(k, 5),
+                                                    orphan._no_el, orphan._all)))
+            _within(60, lambda: out.append(E._policy(E.POOL.ctl, E.POOL.job, 1, policy.rows.C, policy.rows.X,
+                                                     policy.rows.OM, policy.rows.W, obs, policy._pending,
+                                                     policy._limits, act)))
             alone.step(_commands(k, 5))
-        finally:
-            E.set_threads(None)
-    assert out == [0] * 20 and np.array_equal(orphan.S, alone.S)
+            E.policy_step(single.rows, obs, single._pending, single._limits, ref)
+            assert np.array_equal(act, ref)
+    finally:
+        E.set_threads(None)
+    assert out == [0, -1] * 20 and np.array_equal(orphan.S, alone.S)
 
 
-def test_closing_or_dropping_an_engine_stops_its_pool_threads():
-    import gc
+def _pool_threads():
     import threading
 
+    return [t for t in threading.enumerate() if t.name.startswith("adrc_mj-pool")]
+
+
+def test_every_engine_and_policy_shares_one_pool_of_workers():
     from adrc_mj import engine as E
 
-    if E.numba.get_num_threads() < 2:
-        pytest.skip("one core: no pool")
+    envs = [gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point") for _ in range(3)]
+    policy = ADRCPolicy("reso", 80.0, n=4)
+    for vec in envs:
+        obs, _ = vec.reset(seed=0)
+        _within(60, lambda: vec.step(policy(obs)))
+    assert len(_pool_threads()) == E.numba.get_num_threads() - 1  # one worker per further core, however many jobs
+    try:
+        E.set_threads(1)
+        assert not _pool_threads()
+        _within(60, lambda: envs[0].step(policy(obs)))  # the caller alone
+    finally:
+        E.set_threads(None)
+    assert len(_pool_threads()) == E.numba.get_num_threads() - 1
 
-    def pool_threads():
-        return [t for t in threading.enumerate() if t.name.startswith("adrc_mj-step")]
 
-    before = len(pool_threads())
-    vec = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point")
-    vec.reset(seed=0)
-    _within(60, lambda: vec.step(np.zeros((4, 1))))
-    assert len(pool_threads()) == before + 1  # 4 simulations: one pool thread however many cores
-    vec.close()
-    assert len(pool_threads()) == before
+def test_two_threads_stepping_at_once_get_what_each_gets_alone():
+    # the one that finds the pool busy does its period alone; neither may see the other's job
+    import threading
+
+    scns = _scenarios()
+    (a, b), (a_alone, b_alone) = _engines(scns), _engines(scns)
+
+    def drive(eng, sign):
+        for k in range(300):
+            eng.step(sign * _commands(k, 5))
+
+    threads = [threading.Thread(target=drive, args=args) for args in ((a, 1.0), (b, -1.0))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not any(t.is_alive() for t in threads)
+    drive(a_alone, 1.0)
+    drive(b_alone, -1.0)
+    assert np.array_equal(a.S, a_alone.S) and np.array_equal(b.S, b_alone.S) and not np.array_equal(a.S, b.S)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork on this platform")
+def test_a_forked_child_steps_without_its_parents_workers():
+    import multiprocessing
+
     eng, _ = _stepping_engines()
-    _within(60, lambda: eng.step(np.zeros(5)))
-    assert len(pool_threads()) > before
-    del eng, _
-    gc.collect()
-    assert len(pool_threads()) == before
+    eng.step(np.zeros(5))  # the parent's pool is running
+    ctx = multiprocessing.get_context("fork")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # fork with threads: the child uses none of them
+        proc = ctx.Process(target=_step_in_child, args=(eng,))
+        proc.start()
+    proc.join(timeout=120)
+    if proc.is_alive():
+        proc.kill()
+    assert proc.exitcode == 0
+
+
+def _step_in_child(eng):
+    from adrc_mj import engine as E
+
+    for k in range(50):
+        eng.step(_commands(k, 5))
+    assert E.POOL.size() == len(_pool_threads()) == E.numba.get_num_threads() - 1

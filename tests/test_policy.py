@@ -97,3 +97,24 @@ def test_a_batch_refuses_bad_observations_and_names_the_controller_that_diverged
     action = fresh(obs)
     assert action.shape == (3, 1) and single(obs[1]).shape == (1,)
     assert action[1, 0] == ADRCPolicy("reso", 80.0)(obs[1])[0] != action[2, 0]  # each its own observation
+
+
+def test_a_batch_on_the_worker_pool_is_bit_for_bit_each_controller_alone():
+    # 64 controllers: the step is shared between the caller and the pool's workers (chunks of 32)
+    from adrc_mj import engine as E
+
+    n, rng = 64, np.random.default_rng(3)
+    batch = ADRCPolicy.stack([ADRCPolicy(obs, w, n=n // 4) for obs, w in
+                              (("reso", 80.0), ("eso3", 140.0), ("am-eso5", 300.0), ("am-reso", 600.0))])
+    alone = [ADRCPolicy(obs, w) for obs, w in (("reso", 80.0), ("eso3", 140.0), ("am-eso5", 300.0),
+                                               ("am-reso", 600.0)) for _ in range(n // 4)]
+    assert E.POOL.size() >= 1 or E.numba.get_num_threads() == 1
+    obs = np.zeros((n, 5))
+    for k in range(300):
+        obs[:, 0] = 1e-4 * np.sin(1e-2 * k + np.arange(n)) + 1e-7 * rng.standard_normal(n)
+        obs[:, 1:4] = [1e-4, 1e-3, 0.0]
+        action = batch(obs)
+        expected = [p(obs[i])[0] for i, p in enumerate(alone)]
+        assert np.array_equal(action[:, 0], expected), k
+        obs[:, 4] = 50.0 * np.clip(action[:, 0], -1, 1)
+    assert len(set(action[:, 0])) == n  # each its own observation and controller
