@@ -351,8 +351,8 @@ def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
 _PLANT, _POLICY = 0, 1
 (_J_P, _J_S, _J_A, _J_I, _J_NOISE, _J_NOISE_COLS, _J_CMD, _J_CMD_EL, _J_ACTIVE) = range(3, 12)
 (_J_C, _J_X, _J_M, _J_OM, _J_W, _J_OBS, _J_OBS_COLS, _J_KNOWN, _J_LIMITS, _J_OUT) = range(3, 13)
-#: the fewest controllers in one chunk of a policy step: one takes about 0.13 us, and two threads took 4.2 us for
-#: 64 in chunks of 32 against 5.1 us in chunks of 16 (8.3 us alone)
+#: the fewest controllers in one chunk of a policy step: one takes about 0.13 us; two threads took 5.9 us a call for
+#: 64 in chunks of 8, 6.6 in chunks of 16 and 6.8 in chunks of 32, against 8.8 us alone (best of 15 rounds)
 _POLICY_CHUNK = 8
 
 

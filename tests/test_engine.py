@@ -111,6 +111,22 @@ def test_native_vector_env_autoresets_next_step_and_seeds_like_sync():
     vec.close()
 
 
+def test_the_vector_env_with_both_axes_is_the_single_env_with_both_axes():
+    n = 3
+    vec = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", both_axes=True)
+    singles = [TelescopeMountEnv(both_axes=True) for _ in range(n)]
+    obs, _ = vec.reset(seed=4)
+    for i, env in enumerate(singles):
+        env.reset(seed=4 + i)
+    actions = np.column_stack([np.linspace(-0.02, 0.02, n), np.linspace(0.03, -0.01, n)])  # azimuth, elevation
+    for k in range(50):
+        obs, *_ = vec.step(actions * np.cos(0.1 * k))
+        for i, env in enumerate(singles):
+            o, *_ = env.step(actions[i] * np.cos(0.1 * k))
+            assert np.array_equal(obs[i], o), (k, i)
+    assert obs.shape == (n, 7) and len(set(obs[:, 6])) == n  # each copy's own elevation torque
+
+
 def test_batched_policy_on_the_vector_env_is_replay_many():
     runs = [{"observer": "reso", "omega_o": 80.0, "seed": 5 + i, "overrides": SHORT} for i in range(3)]
     expected = replay_many(runs)
@@ -310,7 +326,7 @@ def test_two_threads_stepping_at_once_get_what_each_gets_alone():
         for k in range(300):
             eng.step(sign * _commands(k, 5))
 
-    threads = [threading.Thread(target=drive, args=args) for args in ((a, 1.0), (b, -1.0))]
+    threads = [threading.Thread(target=drive, args=args, daemon=True) for args in ((a, 1.0), (b, -1.0))]
     for t in threads:
         t.start()
     for t in threads:
