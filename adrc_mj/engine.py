@@ -385,11 +385,15 @@ def _bools(job, slot, n):
 
 @_jit
 def _work(ctl, job, t):
-    """Thread t (the caller 0, the workers 1, 2, ...): take chunks of the open job until none is left."""
+    """Thread t (the caller 0, the workers 1, 2, ...): take chunks of the open job until none is left, then count
+    them done, at once (the job cannot end before, so all the takes are of one job)."""
+    taken = 0
     while True:
         c = pool.take(ctl, t)
         if c < 0:
+            pool.done(ctl, taken)
             return
+        taken += 1
         n, size = job[1], job[2]
         lo, hi = c * size, min(n, (c + 1) * size)
         if job[0] == _PLANT:
@@ -403,7 +407,6 @@ def _work(ctl, job, t):
             _policy_items(_f64s(job, _J_C, (n, NC)), _f64s(job, _J_X, (n, m)), _f64s(job, _J_OM, (n, m + 3, m + 2)),
                           _f64s(job, _J_W, (n, m + 3)), _f64s(job, _J_OBS, (n, job[_J_OBS_COLS])),
                           _bools(job, _J_KNOWN, n), _f64s(job, _J_LIMITS, (n,)), _f64s(job, _J_OUT, (n,)), lo, hi)
-        pool.done(ctl)
 
 
 @_jit

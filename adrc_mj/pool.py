@@ -16,8 +16,8 @@ The protocol, all of it in compiled code (:mod:`adrc_mj.engine` holds the job ki
   compare-and-swap. A thread keeps the same simulations from period to period while the machine is quiet (their
   ``MjData`` stay in its core's cache), and the others take over what a thread that the OS holds back has not
   started.
-- A valid take holds its job open, because the caller waits for that chunk's ``DONE``, so the table cannot change
-  while the taker reads it. A take of an emptied share takes nothing; the job number in the word makes a take from a
+- A valid take holds its job open, because the caller waits until ``DONE`` counts that chunk (each thread adds
+  its chunks once it finds none left), so the table cannot change while the taker reads it. A take of an emptied share takes nothing; the job number in the word makes a take from a
   newer job a take of that job's work.
 - The caller takes whatever is left and waits until every chunk is done: a job finishes even if no worker comes.
 """
@@ -155,8 +155,9 @@ def take(ctl, t):
 
 
 @_jit
-def done(ctl):
-    fetch_add(ctl, DONE, 1)
+def done(ctl, chunks):
+    if chunks:
+        fetch_add(ctl, DONE, chunks)
 
 
 @_jit

@@ -31,11 +31,13 @@ def _commands(actions, limit, cmd, cmd_el):
 
 
 @numba.njit(cache=True)
-def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags):
+def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags, done):
     """A step's returns off the engine's state, in one pass (numpy's dozen small operations cost a tenth of the
     physics of 64 envs): the info values (``engine.READOUT``), the observation, the reward and the flags
-    (terminated, truncated, diverged). The copies that did not step (autoreset) get reward 0 and no flags."""
+    (terminated, truncated, diverged). The copies that did not step (autoreset) get reward 0 and no flags. Marks
+    the copies whose episode ended in ``done``, and returns how many did."""
     E._readout(S, Ts, values)
+    ended_total = 0
     for i in range(S.shape[0]):
         for j in range(cols.shape[0]):
             obs[i, j] = S[i, cols[j]]
@@ -43,6 +45,9 @@ def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags):
         reward[i] = abs(values[1, i]) * -ARCSEC if stepping[i] else 0.0
         flags[0, i], flags[1, i] = ended, stepping[i] and not ended and S[i, E.S_K] >= steps
         flags[2, i] = S[i, E.S_STATUS] == E.DIVERGED
+        done[i] = flags[0, i] or flags[1, i]
+        ended_total += done[i]
+    return ended_total
 
 
 class TelescopeMountVectorEnv(VectorEnv):
@@ -85,7 +90,7 @@ class TelescopeMountVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / scn.mount.Ts)))
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
-        self._done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._done, self._any_done = np.zeros(self.num_envs, dtype=np.bool_), False
         self._masks = ["_" + key for key in (*E.READOUT, "diverged")]
         self._cols = np.array(E.observation_columns(self.both_axes))
         self._cmd, self._cmd_el = np.zeros(self.num_envs), np.zeros(self.num_envs)
@@ -93,6 +98,7 @@ class TelescopeMountVectorEnv(VectorEnv):
     def _reset_ids(self, ids) -> None:
         self.engine.reset(ids, seeds=[int(self._rngs[i].integers(2**63)) for i in ids])
         self._done[ids] = False
+        self._any_done = bool(self._done.any())
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
         if options:
@@ -117,16 +123,16 @@ class TelescopeMountVectorEnv(VectorEnv):
             raise ValueError(f"actions must be finite; got {a[bad]} for env {bad}")
         stepping = ~self._done  # gymnasium's NEXT_STEP autoreset: the copies that ended reset, and do not step
         mask = None
-        if self._done.any():
+        if self._any_done:
             self._reset_ids(np.flatnonzero(self._done))
             mask = stepping
         eng.step(self._cmd, self._cmd_el if self.both_axes else None, mask)
         n = self.num_envs
         values, obs, reward = np.empty((len(E.READOUT), n)), np.empty((n, len(self._cols))), np.empty(n)
         flags = np.empty((3, n), dtype=np.bool_)
-        _returns(eng.S, eng.Ts, self._steps, stepping, self._cols, values, obs, reward, flags)
+        self._any_done = _returns(eng.S, eng.Ts, self._steps, stepping, self._cols, values, obs, reward, flags,
+                                  self._done) > 0
         terminated, truncated, diverged = flags
-        self._done = terminated | truncated
         info = dict.fromkeys(self._masks, stepping)
         info.update(zip(E.READOUT, values))
         info["diverged"] = diverged
