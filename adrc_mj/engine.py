@@ -95,16 +95,17 @@ def _void(typingctx, addr):
 
 # ---------------------------------------------------------------------------------------------- row layouts
 # Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
-# computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation
-# hold, reference, cost window, divergence limit.
+# computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and
+# elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation hold, reference, cost window,
+# divergence limit.
 (P_TS, P_H, P_NSUB, P_LIM, P_TAU_I, P_DELAY, P_D_AMP, P_D_W, P_D_PHASE, P_D_LOAD,
  P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
  P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
  P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
  P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(38)
-# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder readings, the period's torques (means over its
-# substeps), the reference at the end of the period, true error, motor and load azimuth, running costs, status,
-# noise read index.
+# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder
+# readings, the period's torques (means over its substeps), the reference at the end of the period, true error,
+# motor and load azimuth, running costs, status, noise read index.
 (S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
  S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U, S_N_COST,
  S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(30)
@@ -430,7 +431,7 @@ POOL = pool.Pool(_serve)
 
 
 @_jit
-def _open(ctl, job, kind, n, chunks):
+def _open(job, kind, n, chunks):
     """Write the table's head; the caller then writes its arrays and calls :func:`_share`."""
     size = -(-n // chunks)
     job[0], job[1], job[2] = kind, n, size
@@ -456,7 +457,7 @@ def _plant(ctl, job, workers, P, S, A, I, noise, active, cmd, cmd_el, mask):
             return -1 - i
     chunks = pool.chunks_for(n, workers, 1)
     if chunks > 1 and pool.acquire(ctl):
-        chunks = _open(ctl, job, _PLANT, n, chunks)
+        chunks = _open(job, _PLANT, n, chunks)
         job[_J_P], job[_J_S], job[_J_A], job[_J_I] = P.ctypes.data, S.ctypes.data, A.ctypes.data, I.ctypes.data
         job[_J_NOISE], job[_J_NOISE_COLS] = noise.ctypes.data, noise.shape[1]
         job[_J_CMD], job[_J_CMD_EL], job[_J_ACTIVE] = cmd.ctypes.data, cmd_el.ctypes.data, active.ctypes.data
@@ -482,7 +483,7 @@ def _policy(ctl, job, workers, C, X, OM, W, obs, known, limits, out):
                 return i
     chunks = pool.chunks_for(n, workers, _POLICY_CHUNK)
     if chunks > 1 and pool.acquire(ctl):
-        chunks = _open(ctl, job, _POLICY, n, chunks)
+        chunks = _open(job, _POLICY, n, chunks)
         job[_J_C], job[_J_X], job[_J_M], job[_J_OM] = C.ctypes.data, X.ctypes.data, X.shape[1], OM.ctypes.data
         job[_J_W], job[_J_OBS], job[_J_OBS_COLS] = W.ctypes.data, obs.ctypes.data, obs.shape[1]
         job[_J_KNOWN], job[_J_LIMITS], job[_J_OUT] = known.ctypes.data, limits.ctypes.data, out.ctypes.data

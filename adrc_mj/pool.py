@@ -17,8 +17,8 @@ The protocol, all of it in compiled code (:mod:`adrc_mj.engine` holds the job ki
   ``MjData`` stay in its core's cache), and the others take over what a thread that the OS holds back has not
   started.
 - A valid take holds its job open, because the caller waits until ``DONE`` counts that chunk (each thread adds
-  its chunks once it finds none left), so the table cannot change while the taker reads it. A take of an emptied share takes nothing; the job number in the word makes a take from a
-  newer job a take of that job's work.
+  its chunks once it finds none left), so the table cannot change while the taker reads it. A take of an emptied
+  share takes nothing; the job number in the word makes a take from a newer job a take of that job's work.
 - The caller takes whatever is left and waits until every chunk is done: a job finishes even if no worker comes.
 """
 from __future__ import annotations
@@ -110,6 +110,7 @@ def acquire(ctl):
 @_jit
 def open_job(ctl, chunks, threads):
     """Publish the job just written to the table: thread t's share is the t-th of ``threads`` equal parts."""
+    threads = min(threads, MAX_THREADS)
     seq = (load(ctl, SEQ) + 1) & _SEQ_MASK
     store(ctl, SEQ, seq)
     store(ctl, DONE, 0)
@@ -191,12 +192,12 @@ class Pool:
 
     def __init__(self, serve):
         self._serve = serve
-        self._lock = threading.Lock()
         self._forget()
         os.register_at_fork(after_in_child=self._forget)
         atexit.register(self.resize, 0)
 
     def _forget(self) -> None:
+        self._lock = threading.Lock()  # a fork's child may find its parent's held
         self.ctl, self.job = np.zeros(_CTL, dtype=np.int64), np.zeros(JOB, dtype=np.int64)
         self.threads: list[threading.Thread] = []
         self.workers: int | None = None
