@@ -316,22 +316,32 @@ def test_every_engine_and_policy_shares_one_pool_of_workers():
 
 
 def test_two_threads_stepping_at_once_get_what_each_gets_alone():
-    # the one that finds the pool busy does its period alone; neither may see the other's job
+    # the one that finds the pool busy does its period alone; neither may see the other's job, nor lose one to
+    # a pool that a third thread resizes meanwhile
     import threading
+
+    from adrc_mj import engine as E
 
     scns = _scenarios()
     (a, b), (a_alone, b_alone) = _engines(scns), _engines(scns)
 
     def drive(eng, sign):
-        for k in range(300):
+        for k in range(2000):
             eng.step(sign * _commands(k, 5))
 
-    threads = [threading.Thread(target=drive, args=args, daemon=True) for args in ((a, 1.0), (b, -1.0))]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=120)
-    assert not any(t.is_alive() for t in threads)
+    drivers = [threading.Thread(target=drive, args=args, daemon=True) for args in ((a, 1.0), (b, -1.0))]
+    resized = 0
+    try:
+        for t in drivers:
+            t.start()
+        while any(t.is_alive() for t in drivers) and resized < 10**4:
+            E.set_threads(1 + resized % 2)
+            resized += 1
+        for t in drivers:
+            t.join(timeout=120)
+    finally:
+        E.set_threads(None)
+    assert not any(t.is_alive() for t in drivers) and resized > 2
     drive(a_alone, 1.0)
     drive(b_alone, -1.0)
     assert np.array_equal(a.S, a_alone.S) and np.array_equal(b.S, b_alone.S) and not np.array_equal(a.S, b.S)
