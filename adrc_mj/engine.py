@@ -431,8 +431,13 @@ POOL = pool.Pool(_serve)
 
 
 @_jit
-def _open(job, kind, n, chunks):
-    """Write the table's head; the caller then writes its arrays and calls :func:`_share`."""
+def _open(ctl, job, kind, n, workers, min_items):
+    """Win the pool for a job of ``n`` items in chunks of at least ``min_items``, and write the table's head: the
+    number of chunks, or 0 where the caller does the job alone (no worker, too few items, or the pool busy with
+    another thread's job). The caller then writes its arrays into the table and calls :func:`_share`."""
+    chunks = pool.chunks_for(n, workers, min_items)
+    if chunks <= 1 or not pool.acquire(ctl):
+        return 0
     size = -(-n // chunks)
     job[0], job[1], job[2] = kind, n, size
     return -(-n // size)
@@ -455,9 +460,8 @@ def _plant(ctl, job, workers, P, S, A, I, noise, active, cmd, cmd_el, mask):
         active[i] = mask[i] and S[i, S_STATUS] == OK
         if active[i] and P[i, P_ENC_NOISE] != 0.0 and S[i, S_NOISE_I] >= noise.shape[1]:
             return -1 - i
-    chunks = pool.chunks_for(n, workers, 1)
-    if chunks > 1 and pool.acquire(ctl):
-        chunks = _open(job, _PLANT, n, chunks)
+    chunks = _open(ctl, job, _PLANT, n, workers, 1)
+    if chunks:
         job[_J_P], job[_J_S], job[_J_A], job[_J_I] = P.ctypes.data, S.ctypes.data, A.ctypes.data, I.ctypes.data
         job[_J_NOISE], job[_J_NOISE_COLS] = noise.ctypes.data, noise.shape[1]
         job[_J_CMD], job[_J_CMD_EL], job[_J_ACTIVE] = cmd.ctypes.data, cmd_el.ctypes.data, active.ctypes.data
@@ -481,9 +485,8 @@ def _policy(ctl, job, workers, C, X, OM, W, obs, known, limits, out):
         for j in range(5):
             if not abs(obs[i, j]) < math.inf:
                 return i
-    chunks = pool.chunks_for(n, workers, _POLICY_CHUNK)
-    if chunks > 1 and pool.acquire(ctl):
-        chunks = _open(job, _POLICY, n, chunks)
+    chunks = _open(ctl, job, _POLICY, n, workers, _POLICY_CHUNK)
+    if chunks:
         job[_J_C], job[_J_X], job[_J_M], job[_J_OM] = C.ctypes.data, X.ctypes.data, X.shape[1], OM.ctypes.data
         job[_J_W], job[_J_OBS], job[_J_OBS_COLS] = W.ctypes.data, obs.ctypes.data, obs.shape[1]
         job[_J_KNOWN], job[_J_LIMITS], job[_J_OUT] = known.ctypes.data, limits.ctypes.data, out.ctypes.data
