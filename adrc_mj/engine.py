@@ -30,6 +30,7 @@ plant state, ``C_*`` controller parameters and state); the per-simulation code r
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import os
@@ -812,15 +813,30 @@ def policy_update(ctrl: ControllerRows, i: int, tau_applied: float) -> None:
     _ctrl_update(ctrl.C, ctrl.X, ctrl.OM, ctrl.W, i, tau_applied)
 
 
-def set_threads(nthread: int | None) -> None:
-    """Threads of the compiled loop (None: one per core)."""
+def _thread_count(nthread) -> int:
     if nthread is None:
-        nthread = numba.config.NUMBA_NUM_THREADS
+        return numba.config.NUMBA_NUM_THREADS
     if not (isinstance(nthread, int) and not isinstance(nthread, bool) and
             1 <= nthread <= numba.config.NUMBA_NUM_THREADS):
         raise ValueError(f"nthread={nthread!r} is not allowed: an integer from 1 to "
                          f"{numba.config.NUMBA_NUM_THREADS} (this machine's cores) or None")
+    return nthread
+
+
+def set_threads(nthread: int | None) -> None:
+    """Threads of the process's compiled loops, the worker pool's included (None: one per core)."""
+    nthread = _thread_count(nthread)
     numba.set_num_threads(nthread)
     POOL.resize(nthread - 1)
 
 
+@contextlib.contextmanager
+def threads(nthread: int | None):
+    """``run``'s threads (``numba.prange``) for one block, restored after it (None: one per core); the worker pool
+    stays as it is, so that one call's thread count does not outlive it."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(_thread_count(nthread))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)

@@ -127,14 +127,14 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
         trace = bool(record or run.get("record"))
         groups.setdefault((scn.mount.Ts, periods, trace), []).append((k, scn, policy))
     _check_size(groups, allow_large)
-    engine.set_threads(nthread)
-    for (Ts, periods, trace), members in groups.items():
-        eng = engine.MountEngine([scn for _, scn, _ in members], record=periods if trace else 0)
-        eng.reset(seeds=[noise_seed(runs[k]["seed"]) for k, _, _ in members])
-        eng.run(ADRCPolicy.stack([p for _, _, p in members]).rows, periods, progress)
-        t = np.arange(1, periods + 1) * Ts
-        for i, (k, _, _) in enumerate(members):
-            results[k] = _result(eng, i, runs[k], t if trace else None)
+    with engine.threads(nthread):
+        for (Ts, periods, trace), members in groups.items():
+            eng = engine.MountEngine([scn for _, scn, _ in members], record=periods if trace else 0)
+            eng.reset(seeds=[noise_seed(runs[k]["seed"]) for k, _, _ in members])
+            eng.run(ADRCPolicy.stack([p for _, _, p in members]).rows, periods, progress)
+            t = np.arange(1, periods + 1) * Ts
+            for i, (k, _, _) in enumerate(members):
+                results[k] = _result(eng, i, runs[k], t if trace else None)
     return results
 
 

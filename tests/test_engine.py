@@ -157,6 +157,14 @@ def test_bad_runs_are_clear_errors(runs, word):
         replay_many(runs)
 
 
+def test_a_replays_thread_count_lasts_for_that_call_only():
+    from adrc_mj import engine as E
+
+    before = (E.numba.get_num_threads(), E.POOL.size())
+    (alone,) = replay_many([RUNS[0]], nthread=1)
+    assert alone.status == "ok" and (E.numba.get_num_threads(), E.POOL.size()) == before
+
+
 def test_bad_thread_counts_and_vector_arguments():
     with pytest.raises(ValueError, match="nthread"):
         replay_many([RUNS[0]], nthread=0)
