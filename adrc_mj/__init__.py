@@ -11,19 +11,21 @@ __version__ = "0.1.0"
 
 # Public name -> the module that defines it. Each loads on first use (PEP 562): scipy and MuJoCo take about a
 # second to import, which neither ``import adrc_mj`` nor the console script's ``--help`` should pay for. A new
-# export is one more line here.
+# export is one more line here. The layers, lowest first (docs/api.md, "Source layout"): core, then study (the
+# paper's linear plant) and mount (the MuJoCo mount) beside each other, then the modules here that serve both
+# (scenarios, simulation, tuning, frequency, tables), then front (the command line and what it makes).
 _EXPORTS = {
-    "ADRCPolicy": "policy",
-    "OBSERVERS": "observers",
+    "ADRCPolicy": "mount.policy",
+    "OBSERVERS": "core.observers",
     "Result": "simulation",
     "SCENARIOS": "scenarios",
-    "am_kappa": "observers",
-    "check_am_kappa": "observers",
-    "expected_costs": "expectation",
+    "am_kappa": "core.observers",
+    "check_am_kappa": "core.observers",
+    "expected_costs": "study.expectation",
     "get_scenario": "scenarios",
-    "make_observer": "observers",
+    "make_observer": "core.observers",
     "minimize": "tuning",
-    "replay_many": "replay",
+    "replay_many": "mount.replay",
     "simulate": "simulation",
     "tune": "tuning",
 }
@@ -35,7 +37,7 @@ def __getattr__(name):
         value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
     elif name.startswith("_"):
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    else:  # adrc_mj.linear & co. work without importing them first, as when this file imported them all
+    else:  # adrc_mj.mount & co. work without importing them first
         try:
             value = importlib.import_module(f".{name}", __name__)
         except ModuleNotFoundError as err:

@@ -27,10 +27,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-from . import linear
-from .observers import OBSERVERS, Unstable, make_observer, parse_name
-from .paper import paper_omega
-from .scenarios import Disturbance, LinearScenario, MountScenario, Noise, Plant, get_scenario
+from adrc_mj.study import linear
+from adrc_mj.core.observers import OBSERVERS, Unstable, make_observer, parse_name
+from adrc_mj.core.paper import paper_omega
+from adrc_mj.study.scenarios import Disturbance, LinearScenario, Noise, Plant
+from adrc_mj.mount.scenario import MountScenario
+from adrc_mj.scenarios import get_scenario
 
 INPUTS = ("w", "tau_star")
 OUTPUTS = ("f_hat", "tau", "e")
@@ -71,7 +73,7 @@ class LTI:
 def _rigid_mount(scn: MountScenario) -> LinearScenario:
     """The mount's axis as a linear scenario: rigid, viscous friction only (LuGre's s2; the Coulomb/Stribeck part
     and the controller's friction model h_m_hat are nonlinear and left out)."""
-    friction = scn.mount.friction_az
+    friction = scn.mount.friction_az.params()
     # MountParams carries no inertia: J_hat is the MJCF's rotor + load (30 kg m^2), so overriding
     # controller.J_hat moves the plant with it
     plant = Plant(J=scn.controller.J_hat, a1=friction.s2 if friction else 0.0, a0=0.0)

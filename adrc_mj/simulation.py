@@ -5,10 +5,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import linear
-from .observers import Unstable, make_observer, parse_name
-from .paper import paper_omega
-from .scenarios import MountScenario, get_scenario
+from adrc_mj.study import linear
+from adrc_mj.core.observers import Unstable, make_observer, parse_name
+from adrc_mj.core.paper import paper_omega
+from adrc_mj.mount.scenario import MountScenario
+from adrc_mj.scenarios import get_scenario
 
 
 @dataclass
@@ -48,8 +49,8 @@ class Result:
 
 def _replays(scn, observer, omega_o, seeds):
     """Several seeds of one mount replay, as one batch; the first run that did not finish raises."""
-    from . import replay
-    from .engine import SimulationFailed
+    from adrc_mj.mount import replay
+    from adrc_mj.mount.engine import SimulationFailed
 
     results = replay.replay_many([{"observer": observer, "omega_o": omega_o, "seed": s} for s in seeds],
                                  record=True, scenario=scn)
@@ -70,7 +71,7 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
     ``seeds`` (a sequence) runs a Monte Carlo batch: signals then have one column per seed, costs are arrays.
     ``trace=False`` skips a linear scenario's time histories, for callers that need only the costs.
     """
-    from .validation import check_number, check_seed, check_seeds
+    from adrc_mj.core.validation import check_number, check_seed, check_seeds
 
     scn = get_scenario(scenario, overrides)
     parse_name(observer)
@@ -80,7 +81,7 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
     seeds = (check_seed(seed),) if seeds is None else check_seeds(seeds)
     cost_dt = None  # the mount's costs are sums over its control period
     if isinstance(scn, MountScenario):
-        from . import replay
+        from adrc_mj.mount import replay
         runs = _replays(scn, observer, omega_o, seeds)
         t = runs[0][0]
         sig = {k: np.column_stack([r[1][k] for r in runs]) for k in runs[0][1]}

@@ -7,10 +7,10 @@ import functools
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from .expectation import expected_costs
-from .metrics import COSTS
-from .observers import Unstable
-from .simulation import simulate
+from adrc_mj.study.expectation import expected_costs
+from adrc_mj.core.metrics import COSTS
+from adrc_mj.core.observers import Unstable
+from adrc_mj.simulation import simulate
 
 
 def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool, progress=None):

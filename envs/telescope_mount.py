@@ -7,12 +7,14 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 
-from adrc_mj.metrics import ARCSEC
-from adrc_mj.mount import TORQUE_LIMIT, model_path
-from adrc_mj.scenarios import MountScenario, get_scenario, with_overrides
-from adrc_mj.validation import check_number
-from adrc_mj.video import QUALITIES
-
+from adrc_mj.core.metrics import ARCSEC
+from adrc_mj.core.overrides import with_overrides
+from adrc_mj.core.validation import check_number
+from adrc_mj.mount import engine, layout
+from adrc_mj.mount.model import TORQUE_LIMIT, model_path
+from adrc_mj.mount.policy import POLICY_KEYS
+from adrc_mj.mount.render import QUALITIES
+from adrc_mj.mount.scenario import MountScenario, mount_scenario
 
 MAX_FRAME = 8192  # px: a frame's side; Mesa's off-screen buffers go to 16384, and one such frame is 800 MB
 
@@ -20,6 +22,17 @@ MAX_FRAME = 8192  # px: a frame's side; Mesa's off-screen buffers go to 16384, a
 def _overrides(kwargs: dict) -> dict:
     """``make`` keywords to dotted override keys: ``mount__encoder__noise_std`` -> ``mount.encoder.noise_std``."""
     return {key.replace("__", "."): value for key, value in kwargs.items()}
+
+
+def plant_keys(overrides: dict) -> dict:
+    """``overrides`` if no key is the controller's: the env has none (the policy is the agent), so such a key
+    could not act; ValueError naming where it goes."""
+    for key in overrides:
+        if str(key).startswith(POLICY_KEYS):
+            raise ValueError(f"{key!r} is the controller's, and the env has no controller (the policy is the agent): "
+                             f"give it to the policy, ADRCPolicy.for_env(env, observer, omega_o, "
+                             f"overrides={{{str(key)!r}: ...}})")
+    return overrides
 
 
 def cost_window(scn, overrides: dict) -> dict:
@@ -37,10 +50,10 @@ def env_scenario(scenario, overrides, kwargs, torque_limit, both_axes) -> MountS
     window by :func:`cost_window`), its torque limit ``torque_limit`` where it has none, and the elevation hold off
     with ``both_axes``."""
     check_number("torque_limit", torque_limit, 0, strict=True)
-    base = get_scenario(scenario)
-    scn = with_overrides(base, cost_window(base, {**(overrides or {}), **_overrides(kwargs)}))
-    if not isinstance(scn, MountScenario):
-        raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ValueError(f"overrides={overrides!r} is not allowed: a dict of dotted keys of the mount")
+    base = mount_scenario(scenario)
+    scn = with_overrides(base, cost_window(base, plant_keys({**(overrides or {}), **_overrides(kwargs)})))
     if math.isinf(scn.mount.torque_limit):
         scn = with_overrides(scn, {"mount.torque_limit": torque_limit})
     if both_axes:
@@ -54,7 +67,7 @@ class TelescopeMountEnv(MujocoEnv):
     One step is one control period (``mount.Ts``, 1 ms by default): the commanded torque is held while the physics
     substeps run with LuGre friction injected through ``qfrc_applied``, the 46.9 rad/s disturbance, the optional
     current-loop lag and the torque limit; then the encoder is read. The physics, sensors and costs are
-    :class:`adrc_mj.engine.MountEngine`'s, the engine of the experiment replay (``adrc-mj table 3``), on this env's
+    :class:`adrc_mj.mount.engine.MountEngine`'s, the engine of the experiment replay (``adrc-mj table 3``), on this env's
     own ``MjData``.
 
     **Action** ``Box(-1, 1, (1,))``: the azimuth torque command as a fraction of ``torque_limit`` (commands beyond
@@ -84,19 +97,21 @@ class TelescopeMountEnv(MujocoEnv):
     ``saturated``, the fraction of steps so far whose azimuth command exceeded the torque limit. ``reset()``'s
     info has the same keys at ``t = 0`` (torques and costs 0, ``diverged`` False).
 
-    **Arguments**: ``scenario`` (``"mount"`` or a :class:`MountScenario`), ``overrides`` (dotted keys, as
-    ``adrc-mj --set``), any scenario parameter as a keyword with ``__`` for the dots (``friction_scale=1.2``,
-    ``mount__encoder__noise_std=5e-8``, ``mount__encoder__delay=True``, ``mount__tau_i=3e-4``, ``T=10``),
+    **Arguments**: ``scenario`` (``"mount"``, ``"mount-estimated"`` or a :class:`MountScenario`), ``overrides``
+    (dotted keys of the mount, as ``adrc-mj --set``), any such key as a keyword with ``__`` for the dots
+    (``mount__friction_az__level=1.2``, ``mount__encoder__noise_std=5e-8``, ``mount__encoder__delay=True``,
+    ``mount__tau_i=3e-4``, ``T=10``); the controller's keys (``controller.*``, ``observer.*``) are the policy's
+    (:meth:`adrc_mj.ADRCPolicy.for_env`) and an error here,
     ``torque_limit`` (N m, used when the scenario's ``mount.torque_limit`` is infinite), ``both_axes``,
     ``render_mode`` (``"rgb_array"`` or ``"depth_array"`` off-screen, or ``"human"``), ``width``, ``height``,
     ``camera_name`` (``"fixed"`` or ``"track"``), ``viewer`` (``"human"`` only: an
-    :class:`adrc_mj.viewer.MountViewer`, for its exaggeration and the controller its overlay names; default
+    :class:`adrc_mj.mount.window.MountViewer`, for its exaggeration and the controller its overlay names; default
     ``MountViewer()``). ``reset(options={...})`` takes dotted override keys for that episode (on top of the
     ``make`` arguments; the control period cannot change).
 
     **Human rendering**: every ``step`` (and ``reset``) hands the state to MuJoCo's passive viewer in a window,
     which is synced 30 times per second of simulated time and paced to the wall clock, with the azimuth motion
-    exaggerated x1000 and the video's overlay (:mod:`adrc_mj.viewer`); ``close()`` closes the window. It needs a
+    exaggerated x1000 and the video's overlay (:mod:`adrc_mj.mount.window`); ``close()`` closes the window. It needs a
     display (a RuntimeError says so). ``metadata["render_fps"]`` stays ``1 / dt``, as gymnasium's MuJoCo envs
     require.
 
@@ -118,7 +133,7 @@ class TelescopeMountEnv(MujocoEnv):
             raise ValueError(f"viewer={viewer!r} is not allowed with render_mode={render_mode!r}: "
                              f"only with render_mode='human'")
         if render_mode == "human" and viewer is None:
-            from adrc_mj.viewer import MountViewer
+            from adrc_mj.mount.window import MountViewer
 
             viewer = MountViewer()
         self._viewer = viewer
@@ -145,17 +160,12 @@ class TelescopeMountEnv(MujocoEnv):
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         if camera_name not in cameras:
             raise ValueError(f"camera_name={camera_name!r} is not allowed: one of {cameras}")
-        from adrc_mj import engine
-
-        self._e = engine
         self._make_mount(scn)
         self.frame_skip = self.engine.n_substeps
         self.metadata["render_fps"] = int(round(1.0 / self.dt))
 
     def _make_mount(self, scn: MountScenario):
-        from adrc_mj.engine import MountEngine
-
-        self.engine = MountEngine([scn], model=self.model, datas=[self.data])
+        self.engine = engine.MountEngine([scn], model=self.model, datas=[self.data])
         self.episode_steps = int(round(scn.T / scn.mount.Ts))  # the env's own truncation
         self._cmd, self._cmd_el = np.zeros(1), np.full(1, np.nan)
         self._needs_reset = True
@@ -168,7 +178,7 @@ class TelescopeMountEnv(MujocoEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options={options!r} is not allowed: a dict of dotted override keys")
-        scn = with_overrides(self._base, cost_window(self._base, options)) if options else self._base
+        scn = with_overrides(self._base, cost_window(self._base, plant_keys(options))) if options else self._base
         if scn.mount.Ts != self._base.mount.Ts:
             raise ValueError(f"mount.Ts cannot change at reset (the env's dt is {self.dt} s); make a new env")
         if scn is not self.scenario:
@@ -181,7 +191,7 @@ class TelescopeMountEnv(MujocoEnv):
         return self.engine.observation(self.both_axes)[0].copy()
 
     def _info(self) -> dict:
-        eng, E = self.engine, self._e
+        eng, E = self.engine, layout
         status = int(eng.S[0, E.S_STATUS])
         info = dict(zip(E.READOUT, eng.readout()[:, 0].tolist()), diverged=status == E.DIVERGED)
         if status == E.FAILED:
@@ -195,7 +205,7 @@ class TelescopeMountEnv(MujocoEnv):
         if self.render_mode != "human":
             return super().render()
         S = self.engine.S[0]
-        self._viewer.show(self.model, self.data, float(S[self._e.S_K]) * self.engine.Ts, float(S[self._e.S_E]))
+        self._viewer.show(self.model, self.data, float(S[layout.S_K]) * self.engine.Ts, float(S[layout.S_E]))
         return None
 
     def close(self):
@@ -210,7 +220,7 @@ class TelescopeMountEnv(MujocoEnv):
                              f"(torque / torque_limit)")
         if not np.isfinite(a).all():
             raise ValueError(f"action {action!r} is not allowed: it must be finite")
-        eng, E = self.engine, self._e
+        eng, E = self.engine, layout
         if self._needs_reset:
             raise RuntimeError("step() before reset(): call reset() first")
         if eng.S[0, E.S_STATUS] != E.OK:

@@ -3,21 +3,22 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from adrc_mj import engine as E
-from adrc_mj.metrics import ARCSEC
-from adrc_mj.mount import TORQUE_LIMIT
-from adrc_mj.validation import check_number
+from adrc_mj.core.jit import jit
+from adrc_mj.core.metrics import ARCSEC
+from adrc_mj.core.validation import check_number
+from adrc_mj.mount import engine
+from adrc_mj.mount import layout as E
+from adrc_mj.mount.model import TORQUE_LIMIT
 
 from .telescope_mount import env_scenario
 
 
-@numba.njit(cache=True)
+@jit
 def _commands(actions, limit, cmd, cmd_el):
     """The engine's torque commands (N m) from the actions: -1, or the first env whose action is not finite."""
     for i in range(actions.shape[0]):
@@ -30,13 +31,13 @@ def _commands(actions, limit, cmd, cmd_el):
     return -1
 
 
-@numba.njit(cache=True)
+@jit
 def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags, done):
     """A step's returns off the engine's state, in one pass (numpy's dozen small operations cost a tenth of the
     physics of 64 envs): the info values (``engine.READOUT``), the observation, the reward and the flags
     (terminated, truncated, diverged). The copies that did not step (autoreset) get reward 0 and no flags. Marks
     the copies whose episode ended in ``done``, and returns how many did."""
-    E._readout(S, Ts, values)
+    engine._readout(S, Ts, values)
     ended_total = 0
     for i in range(S.shape[0]):
         for j in range(cols.shape[0]):
@@ -52,7 +53,7 @@ def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags, done):
 
 class TelescopeMountVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~adrc_mj.envs.TelescopeMountEnv` stepped together by
-    :class:`adrc_mj.engine.MountEngine` (threads across the copies, the physics loop compiled).
+    :class:`adrc_mj.mount.engine.MountEngine` (threads across the copies, the physics loop compiled).
 
     Spaces, reward, episode end and arguments are the single env's, batched: observations ``(num_envs, 5)``
     (7 with ``both_axes``), actions ``(num_envs, 1)`` (2), ``info`` a dict of arrays with gymnasium's ``_key``
@@ -79,7 +80,7 @@ class TelescopeMountVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.torque_limit = scn.mount.torque_limit
         self.render_mode = None
-        self.engine = E.MountEngine([scn] * self.num_envs)
+        self.engine = engine.MountEngine([scn] * self.num_envs)
         self._steps = int(round(scn.T / scn.mount.Ts))
         if max_episode_steps is not None:
             self._steps = min(self._steps, int(max_episode_steps))

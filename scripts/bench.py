@@ -22,10 +22,11 @@ import numpy as np
 from scipy.linalg import expm
 from threadpoolctl import threadpool_info
 
-from adrc_mj import OBSERVERS, linear, make_observer, simulate
-from adrc_mj.expectation import expected_costs
-from adrc_mj.metrics import COSTS
-from adrc_mj.paper import paper_omega, paper_row
+from adrc_mj import OBSERVERS, make_observer, simulate
+from adrc_mj.study import linear
+from adrc_mj.study.expectation import expected_costs
+from adrc_mj.core.metrics import COSTS
+from adrc_mj.core.paper import paper_omega, paper_row
 from adrc_mj.scenarios import get_scenario
 
 

@@ -22,8 +22,8 @@ import numba
 from mujoco import batch as mjbatch
 
 from adrc_mj import OBSERVERS, replay_many
-from adrc_mj.mount import load_model
-from adrc_mj.paper import paper_omega
+from adrc_mj.mount.model import load_model
+from adrc_mj.core.paper import paper_omega
 
 
 def best(fn, repeat: int) -> float:

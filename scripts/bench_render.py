@@ -3,7 +3,7 @@
     python scripts/bench_render.py [--frames 60] [--quality medium] [--all-qualities] [--json]
 
 For each frame size (640x480, 1280x720) and camera layout (fixed, track, both) this runs the video loop of
-``adrc_mj.video.iter_frames`` (the replay: ADRCPolicy with RESO driving the env, a frame every 1/30 s of simulated
+``adrc_mj.front.video.iter_frames`` (the replay: ADRCPolicy with RESO driving the env, a frame every 1/30 s of simulated
 time, azimuth motion x1000 in the view) and prints the mean cost per frame in ms of
 
   render   the view's mj_forward + mujoco.Renderer update_scene + render (both cameras for "both");
@@ -23,7 +23,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 
-from adrc_mj.video import CAMERAS, QUALITIES, SIZES, iter_frames  # noqa: E402
+from adrc_mj.front.video import CAMERAS, QUALITIES, SIZES, iter_frames  # noqa: E402
 
 
 def gl_renderer() -> str:

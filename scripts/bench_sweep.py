@@ -20,12 +20,12 @@ import sys
 import time
 
 from adrc_mj import OBSERVERS
-from adrc_mj.sweep import grid, run_one
+from adrc_mj.front.sweep import grid, run_one
 
 
 CHILD = """
 import sys, time, json, tempfile, os
-from adrc_mj.sweep import grid, sweep
+from adrc_mj.front.sweep import grid, sweep
 runs = grid(*json.loads(sys.argv[1]))
 with tempfile.TemporaryDirectory() as tmp:
     start = time.perf_counter()

@@ -11,10 +11,8 @@ import json
 import gymnasium as gym
 
 import adrc_mj  # noqa: F401  (registers adrc_mj/TelescopeMount-v0)
-from adrc_mj import OBSERVERS
-from adrc_mj.cli import _overrides
-from adrc_mj.paper import paper_row
-from adrc_mj.replay import make_policy
+from adrc_mj import OBSERVERS, ADRCPolicy
+from adrc_mj.core.paper import paper_row
 
 
 def episode(env, policy, seed):
@@ -31,11 +29,12 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--set", action="append", metavar="KEY=VALUE")
     args = parser.parse_args()
-    env = gym.make("adrc_mj/TelescopeMount-v0", overrides=_overrides(args.set))
+    overrides = dict(pair.split("=", 1) for pair in args.set or ())
+    env = gym.make("adrc_mj/TelescopeMount-v0", overrides=overrides)
     rows = []
     for obs_name in OBSERVERS:
         paper = paper_row(3, obs_name)
-        policy = make_policy(env.unwrapped.scenario, obs_name, paper["omega_o"], env.unwrapped.torque_limit)
+        policy = ADRCPolicy.for_env(env, obs_name, paper["omega_o"])
         info, diverged = episode(env, policy, args.seed)
         row = {"observer": obs_name, "omega_o": paper["omega_o"], "paper": paper}
         if diverged:

@@ -40,7 +40,6 @@ import argparse
 import difflib
 import os
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -63,7 +62,7 @@ FIGURES = [
     ("adrc-mj sweep --scenario sim-noisy --omega-o 10:3000:30:log --seeds 5 --out tradeoff-sim-noisy.jsonl "
      "--no-progress && adrc-mj plot-sweep tradeoff-sim-noisy.jsonl --out docs", ["docs/tradeoff-sim-noisy.png"],
      {"slow"}),
-    ("python -c \"from adrc_mj.video import render_still; render_still('docs/mount_frame.png', t=1.267, "
+    ("python -c \"from adrc_mj.front.video import render_still; render_still('docs/mount_frame.png', t=1.267, "
      "camera='both', size=(1280, 720), quality='high')\"", ["docs/mount_frame.png"], {"slow"}),
 ]
 
@@ -143,7 +142,7 @@ def _scratch_bin(tmp: Path) -> Path:
     bin_dir = tmp / "bin"
     bin_dir.mkdir()
     # Scripts, not symbolic links: a venv's python finds its site-packages only when called by its own path.
-    for name, tail in (("adrc-mj", " -m adrc_mj.cli"), ("python", ""), ("python3", "")):
+    for name, tail in (("adrc-mj", " -m adrc_mj.front.cli"), ("python", ""), ("python3", "")):
         (bin_dir / name).write_text(f'#!/bin/sh\nexec "{sys.executable}"{tail} "$@"\n')
         (bin_dir / name).chmod(0o755)
     return bin_dir

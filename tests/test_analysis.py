@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from adrc_mj.analysis import axis_model, loop_eigenvalues, spectral_radius
-from adrc_mj.mount import Mount
-from adrc_mj.paper import paper_row
+from adrc_mj.mount.analysis import axis_model, loop_eigenvalues, spectral_radius
+from adrc_mj.mount.plant import Mount
+from adrc_mj.core.paper import paper_row
 from adrc_mj.scenarios import SCENARIOS
 
 EST = SCENARIOS["mount-estimated"]  # the hand-estimated axis these verdicts were checked against by replay
@@ -41,8 +41,8 @@ def test_bad_regime_is_an_error(mount):
 
 
 def test_tracking_regime_is_lugre_linearised_its_dc_gain_the_slope_of_the_friction_curve(mount):
-    from adrc_mj.analysis import lugre_small_signal
-    v0, fr = 3.63e-4, EST.mount.friction_az
+    from adrc_mj.mount.analysis import lugre_small_signal
+    v0, fr = 3.63e-4, EST.mount.friction_az.params()
     a0, b0, kz, cv = lugre_small_signal(fr, v0)
     slope = (fr.steady_state(v0 * (1 + 1e-6)) - fr.steady_state(v0 * (1 - 1e-6))) / (2e-6 * v0)
     assert kz * b0 / a0 + cv == pytest.approx(slope, rel=1e-6)

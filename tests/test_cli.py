@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from adrc_mj.cli import main
-from adrc_mj.paper import paper_row
+from adrc_mj.front.cli import main
+from adrc_mj.core.paper import paper_row
 
 KEYS = {"observer", "omega_o", "J_e", "J_u", "J_f", "J_f_true"}
 
@@ -43,7 +43,7 @@ def test_help_and_import_load_neither_scipy_nor_mujoco():
     submodules and the gymnasium env still resolve on first use."""
     code = """if True:
         import sys
-        from adrc_mj.cli import main
+        from adrc_mj.front.cli import main
         try:
             main(["--help"])
         except SystemExit:
@@ -54,7 +54,7 @@ def test_help_and_import_load_neither_scipy_nor_mujoco():
         assert not heavy, heavy
         import adrc_mj
         assert adrc_mj.simulate("sim-clean", "eso5", trace=False).costs["J_u"] > 0
-        assert len(adrc_mj.OBSERVERS) == 6 and adrc_mj.linear.CHUNK and "tune" in dir(adrc_mj)
+        assert len(adrc_mj.OBSERVERS) == 6 and adrc_mj.study.linear.CHUNK and "tune" in dir(adrc_mj)
         try:
             adrc_mj.no_such_name
         except AttributeError as err:
@@ -118,20 +118,35 @@ def test_table2_expected_json_and_its_refusals(capsys):
 
 
 def test_table3_replays_the_model_it_is_given(capsys, tmp_path):
-    from adrc_mj.scenarios import MountUnknowns
     fit = tmp_path / "fit.json"
-    fit.write_text(json.dumps({"unknowns": vars(MountUnknowns(friction_level=1.1))}))
+    fit.write_text(json.dumps({"overrides": {"mount.friction_az.level": 1.1}}))
     est = {r["observer"]: r for r in run_json(capsys, "table", "3", "--model", "estimated", "--set", "T=5.5")}
     mine = {r["observer"]: r for r in run_json(capsys, "table", "3", "--model", str(fit), "--set", "T=5.5")}
     assert mine["eso3"]["J_e"] > 3 * est["eso3"]["J_e"]  # the file's 10 % more friction than the model knows
     nominal = tmp_path / "nominal.json"
-    nominal.write_text(json.dumps({"unknowns": vars(MountUnknowns())}))
+    nominal.write_text(json.dumps({"overrides": {}}))
     same = {r["observer"]: r for r in run_json(capsys, "table", "3", "--model", str(nominal), "--set", "T=5.5")}
-    assert same["eso3"]["J_e"] == pytest.approx(est["eso3"]["J_e"], rel=0.02)  # the nominal unknowns: the estimate
+    assert same["eso3"]["J_e"] == est["eso3"]["J_e"]  # no overrides: the estimated mount
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"unknowns": {"stiffness": 1.0}}))
+    bad.write_text(json.dumps({"overrides": {"mount.axis.stiffness": 1.0}}))
     assert main(["table", "3", "--model", str(bad)]) == 2
-    assert "stiffness" not in capsys.readouterr().out and main(["table", "1", "--model", "estimated"]) == 2
+    err = capsys.readouterr().err
+    assert "mount.axis.stiffness" in err and "did you mean" in err
+    assert main(["table", "1", "--model", "estimated"]) == 2
+
+
+def test_a_model_file_and_set_take_the_same_values_with_the_same_checks(capsys, tmp_path):
+    heavy = tmp_path / "heavy.json"  # J = 50 is outside the identification's search box, not outside physics
+    heavy.write_text(json.dumps({"overrides": {"mount.axis.J": 50}}))
+    by_file = run_json(capsys, "table", "3", "--model", str(heavy), "--set", "T=5.5")
+    by_set = run_json(capsys, "table", "3", "--model", "estimated", "--set", "T=5.5", "--set", "mount.axis.J=50")
+    assert [r["J_e"] for r in by_file] == [r["J_e"] for r in by_set]
+    negative = tmp_path / "negative.json"
+    negative.write_text(json.dumps({"overrides": {"mount.axis.J": -1}}))
+    assert main(["table", "3", "--model", str(negative)]) == 2
+    by_file_err = capsys.readouterr().err
+    assert main(["table", "3", "--model", "estimated", "--set", "mount.axis.J=-1"]) == 2
+    assert "AxisParams.J=-1" in by_file_err and "AxisParams.J=-1" in capsys.readouterr().err
 
 
 def test_version_names_the_package_and_mujoco(capsys):

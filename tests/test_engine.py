@@ -9,15 +9,16 @@ import numpy as np
 import pytest
 
 from adrc_mj import ADRCPolicy, replay_many
-from adrc_mj.engine import SimulationFailed
+from adrc_mj.mount.engine import SimulationFailed
 from adrc_mj.envs import TelescopeMountEnv
-from adrc_mj.mount import Mount, MountParams, DisturbanceParams
+from adrc_mj.mount.plant import Mount
+from adrc_mj.mount.model import MountParams, DisturbanceParams
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 SHORT = {"T": 5.4, "mount.encoder.noise_std": 5e-8}  # noise on: the seeds matter
 RUNS = [{"observer": "eso3", "omega_o": 140.0, "seed": 1, "overrides": SHORT},
         {"observer": "am-reso", "omega_o": 600.0, "seed": 2, "overrides": SHORT},  # 8 states beside 3: padding
-        {"observer": "reso", "omega_o": 80.0, "seed": 1, "overrides": {**SHORT, "friction_scale": 1.1}},
+        {"observer": "reso", "omega_o": 80.0, "seed": 1, "overrides": {**SHORT, "controller.friction_model.level": 1.1}},
         {"observer": "am-eso5", "omega_o": 450.0, "seed": 3,
          "overrides": {**SHORT, "mount.disturbance.amplitude": 0.5, "mount.tau_i": 3e-4}},
         {"observer": "am-reso", "omega_o": 200.0, "seed": 0, "overrides": SHORT}]  # an unstable observer
@@ -46,8 +47,9 @@ def test_seed_and_overrides_reach_their_own_simulation():
 
 def test_the_env_driven_by_adrcpolicy_is_the_replay():
     (replay,) = replay_many([RUNS[2]])
-    env = gym.make(ENV_ID, overrides=RUNS[2]["overrides"])
-    policy = ADRCPolicy("reso", 80.0, friction_scale=1.1)
+    controller = {k: v for k, v in RUNS[2]["overrides"].items() if k.startswith("controller.")}
+    env = gym.make(ENV_ID, overrides={k: v for k, v in RUNS[2]["overrides"].items() if k not in controller})
+    policy = ADRCPolicy.for_env(env, "reso", 80.0, overrides=controller)
     obs, _ = env.reset(seed=RUNS[2]["seed"])
     done = False
     while not done:
@@ -158,7 +160,7 @@ def test_bad_runs_are_clear_errors(runs, word):
 
 
 def test_a_replays_thread_count_lasts_for_that_call_only():
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     before = (E.numba.get_num_threads(), E.POOL.size())
     (alone,) = replay_many([RUNS[0]], nthread=1)
@@ -190,7 +192,7 @@ def test_a_run_that_stops_early_does_not_hold_up_the_others():
 
 def _scenarios(n=5):
     """Mixed plants, encoder noise on (its refill comes after 1002 periods)."""
-    from adrc_mj.replay import replay_scenario
+    from adrc_mj.mount.replay import replay_scenario
 
     overrides = [SHORT, {**SHORT, "mount.tau_i": 3e-4}, {**SHORT, "mount.disturbance.amplitude": 0.5},
                  {**SHORT, "mount.torque_limit": 20.0}, SHORT]
@@ -198,7 +200,7 @@ def _scenarios(n=5):
 
 
 def _engines(scns, copies=2):
-    from adrc_mj.engine import MountEngine
+    from adrc_mj.mount.engine import MountEngine
 
     engines = [MountEngine(scns, stop_on_divergence=False) for _ in range(copies)]
     for eng in engines:
@@ -227,7 +229,7 @@ def _within(seconds, fn):
 
 def test_a_period_shared_by_the_pool_is_bit_for_bit_each_simulation_alone():
     # masks, saturation and the encoder-noise refill included
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     if E.numba.get_num_threads() < 2:
         pytest.skip("one core: no pool")
@@ -255,8 +257,8 @@ def test_a_period_shared_by_the_pool_is_bit_for_bit_each_simulation_alone():
 
 
 def test_a_warning_in_a_shared_period_fails_its_own_simulation_only():
-    from adrc_mj import engine as E
-    from adrc_mj.replay import replay_scenario
+    from adrc_mj.mount import engine as E
+    from adrc_mj.mount.replay import replay_scenario
 
     huge = replay_scenario("mount", {"T": 5.4, "mount.disturbance.amplitude": 1e300})
     fine = _scenarios(1)[0]
@@ -276,7 +278,7 @@ def test_a_warning_in_a_shared_period_fails_its_own_simulation_only():
 
 def test_the_caller_takes_the_whole_job_when_no_worker_comes():
     # a worker that the OS holds back (or one that is gone) must never hang a period or a policy step
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     orphan, alone = _stepping_engines()
     policy, single = ADRCPolicy("reso", 80.0, n=64), ADRCPolicy("reso", 80.0, n=64)
@@ -306,7 +308,7 @@ def _pool_threads():
 
 
 def test_every_engine_and_policy_shares_one_pool_of_workers():
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     envs = [gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point") for _ in range(3)]
     policy = ADRCPolicy("reso", 80.0, n=4)
@@ -328,7 +330,7 @@ def test_two_threads_stepping_at_once_get_what_each_gets_alone():
     # a pool that a third thread resizes meanwhile
     import threading
 
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     scns = _scenarios()
     (a, b), (a_alone, b_alone) = _engines(scns), _engines(scns)
@@ -373,7 +375,7 @@ def test_a_forked_child_steps_without_its_parents_workers():
 
 
 def _step_in_child(eng):
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     for k in range(50):
         eng.step(_commands(k, 5))

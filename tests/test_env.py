@@ -12,7 +12,7 @@ from gymnasium.utils.passive_env_checker import env_render_passive_checker
 import adrc_mj  # noqa: F401  (registers the env, sets MUJOCO_GL=egl when unset)
 from adrc_mj import ADRCPolicy, simulate
 from adrc_mj.envs import TelescopeMountEnv
-from adrc_mj.scenarios import MountScenario
+from adrc_mj.mount.scenario import MountScenario
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 
@@ -130,10 +130,13 @@ def test_compare_script_prints_table3_identical_to_the_cli(tmp_path):
     ({"render_mode": "ascii"}, "render_mode='ascii' is not allowed: one of"),
     ({"viewer": object()}, "only with render_mode='human'"),
     ({"torque_limit": -1.0}, "torque_limit"),
-    ({"friction_scale": -0.5}, "friction_scale"),
+    ({"mount__friction_az__level": -0.5}, "level"),
+    ({"friction_scale": 1.2}, "unknown override key 'friction_scale'"),
+    ({"controller__friction_model__level": 1.2}, r"the controller's, and the env has no controller .* ADRCPolicy.for_env"),
+    ({"controller__J_hat": 50}, "the controller's"),
     ({"mount__encoder__bits": 0}, "bits"),
     ({"no_such_parameter": 1}, "unknown override key"),
-    ({"scenario": "sim-clean"}, "not a mount scenario"),
+    ({"scenario": "sim-clean"}, "unknown mount scenario 'sim-clean'"),
     ({"render_mode": "rgb_array", "width": 0}, r"width=0 is not allowed: it must be an integer >= 1 and <= 8192"),
     ({"render_mode": "rgb_array", "height": -5}, "height=-5 is not allowed"),
     ({"render_mode": "rgb_array", "width": 100000}, "width=100000 is not allowed"),

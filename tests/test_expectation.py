@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from adrc_mj import linear, make_observer, simulate
-from adrc_mj.expectation import expected_costs, moments
+from adrc_mj import make_observer, simulate
+from adrc_mj.study import linear
+from adrc_mj.study.expectation import expected_costs, moments
 from adrc_mj.scenarios import get_scenario
 
 # A short run with every event inside it (disturbance, switch-on, reference step) and a hold (13 ms) that does
@@ -107,7 +108,7 @@ def test_mehler_terms_of_the_absolute_value_are_the_exact_covariance_to_second_o
     from scipy.integrate import quad
     from scipy.special import erf
 
-    from adrc_mj.expectation import _expected
+    from adrc_mj.study.expectation import _expected
 
     def folded(m, s):  # E|y| for y ~ N(m, s^2)
         return s * np.sqrt(2 / np.pi) * np.exp(-m**2 / (2 * s**2)) + m * erf(m / (np.sqrt(2) * s))

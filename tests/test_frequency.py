@@ -11,12 +11,12 @@ from scipy import integrate, signal
 from scipy.linalg import expm
 
 from adrc_mj import OBSERVERS, simulate
-from adrc_mj.expectation import expected_costs
+from adrc_mj.study.expectation import expected_costs
 from adrc_mj.frequency import freqresp, h2_held, h2_table, loop_lti
 from adrc_mj.scenarios import get_scenario
-from adrc_mj.plots import bode_figure
-from adrc_mj.observers import Unstable, luenberger_gains
-from adrc_mj.paper import paper_omega
+from adrc_mj.front.plots import bode_figure
+from adrc_mj.core.observers import Unstable, luenberger_gains
+from adrc_mj.core.paper import paper_omega
 
 
 @pytest.mark.parametrize("out", ["f_hat", "tau"])

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from adrc_mj.friction import LuGre, LuGreParams, steady_state, stribeck
+from adrc_mj.core.friction import LuGre, LuGreParams, steady_state, stribeck
 
 P = LuGreParams()
 H = 5e-4  # the mount's physics step

@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from adrc_mj.identify import Problem, identify
-from adrc_mj.mount import model_path
-from adrc_mj.replay import replay_many
-from adrc_mj.scenarios import UNKNOWNS, MountUnknowns, load_identified
+from adrc_mj.mount.identify import Problem, identify
+from adrc_mj.mount.model import model_path
+from adrc_mj.mount.replay import replay_many
+from adrc_mj.mount.identify import KEYS, UNKNOWNS, MountUnknowns
+from adrc_mj.mount.scenario import load_identified
 
 FIT = ["eso3", "reso"]
 FREE = ["dist_amplitude", "friction_level"]
@@ -16,13 +17,17 @@ TRUTH = MountUnknowns(dist_amplitude=0.5, friction_level=1.2)
 
 
 @pytest.mark.parametrize("name", list(UNKNOWNS))
-def test_every_unknown_is_bounded_with_a_clear_error(name):
+def test_every_unknown_has_a_search_box_and_only_physics_bounds_its_value(name):
     u = UNKNOWNS[name]
     assert u.low <= u.nominal <= u.high and u.reason
-    with pytest.raises(ValueError, match=f"{name}=.*physical bounds"):
-        MountUnknowns(**{name: u.high * 1.5 + 1.0})
     with pytest.raises(ValueError, match=name):
         MountUnknowns(**{name: True})
+    with pytest.raises(ValueError, match=KEYS[name].rpartition(".")[2]):
+        MountUnknowns(**{name: -1.0}).scenario()  # no unknown may be negative
+
+
+def test_a_value_outside_the_search_box_is_still_a_mount():
+    assert MountUnknowns(J=50.0).scenario().mount.axis.J == 50.0  # the box is the fit's, not physics' (J: 27-33)
 
 
 def _synthetic_targets(T=6.0):
@@ -91,16 +96,20 @@ def test_the_committed_fits_reproduce_their_own_residuals(name):
     pb = Problem(fit=data["fit"], free=data["free"], T=data["fit_T"])
     x = MountUnknowns(**data["unknowns"]).vector()[[list(UNKNOWNS).index(n) for n in data["free"]]]
     row = pb.evaluate([x])[0]
-    assert row["loss"] == pytest.approx(data["loss"], rel=1e-9)
+    # bit for bit on the machine that made the file; on another CPU (its libm and fused multiply-adds) the
+    # friction-driven costs move by up to 0.5 %, a twentieth of the data's scatter (SIGMA): measured on an AMD
+    # EPYC against the machine that made the fit, the loss by 0.06 % and the worst residual by 0.05
+    assert row["loss"] == pytest.approx(data["loss"], rel=5e-3)
+    assert np.allclose(row["residuals"], list(data["residuals"].values()), rtol=0, atol=0.1)
     scn = load_identified(path)
     assert scn.mount.axis.mode == data["unknowns"]["mode"] and scn.controller.kp == data["unknowns"]["kp"]
 
 
 def test_the_dask_backend_gives_the_local_numbers():
     pytest.importorskip("dask.distributed")
-    from adrc_mj.sweep import _backend
+    from adrc_mj.core.backends import parallel_backend
     x = Problem(fit=FIT, free=FREE, T=5.5).x0
     local = Problem(fit=FIT, free=FREE, T=5.5).evaluate([x, x + 0.05])
-    with _backend("dask", None, 2):
+    with parallel_backend("dask", None, 2):
         remote = Problem(fit=FIT, free=FREE, T=5.5, backend="dask").evaluate([x, x + 0.05])
     assert [r["residuals"] for r in remote] == [r["residuals"] for r in local]

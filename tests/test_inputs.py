@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from adrc_mj.cli import main
-from adrc_mj.mount import MountParams
+from adrc_mj.front.cli import main
+from adrc_mj.mount.model import MountParams
 from adrc_mj.scenarios import get_scenario
-from adrc_mj.sweep import CutRowWarning, export, grid, parse_omegas, read_rows, sweep
-from adrc_mj.validation import check, check_budget, check_number, check_seed, check_seeds, check_time
+from adrc_mj.front.sweep import CutRowWarning, export, grid, parse_omegas, read_rows, sweep
+from adrc_mj.core.validation import check, check_budget, check_number, check_seed, check_seeds, check_time
 
 SHORT = {"T": "8"}  # past the reference step at 7.5 s: every cost is positive
 
@@ -37,7 +37,7 @@ def test_check_number_refuses_bools_strings_and_out_of_range_values():
 
 
 def test_dataclass_fields_refuse_bools_but_take_numeric_strings():
-    from adrc_mj.controller import Controller
+    from adrc_mj.core.controller import Controller
     with pytest.raises(ValueError, match="Controller.kp=True is not allowed: .* not a bool"):
         Controller(kp=True)
     assert Controller(kp="4").kp == 4.0  # what the command line gives
@@ -113,7 +113,7 @@ def test_scenario_and_override_types():
         get_scenario("sim-clean", {"T": True})
     with pytest.raises(ValueError, match="override mount.torque_limit='x': expected a number"):
         get_scenario("mount", {"mount.torque_limit": "x"})
-    assert get_scenario("mount", {"model_friction": True}).model_friction is True  # a bool where one belongs
+    assert get_scenario("mount", {"controller.friction_model.enabled": "off"}).controller.friction_model.enabled is False
 
 
 def test_grid_checks_every_axis_type():
@@ -152,10 +152,12 @@ def test_a_grid_point_that_raises_is_a_row_and_the_sweep_completes(tmp_path):
     runs = grid("sim-clean", ["eso3"], [100.0, 1e12], [0], {"T": "8", "controller.tau_max": ["1", "inf"]})
     with np.errstate(all="ignore"):
         assert sweep(runs, out, n_jobs=1, progress=False) == {"done": 4, "skipped": 0}
-    status = {(r["omega_o"], r["overrides"]["controller.tau_max"]): r["status"] for r in read_rows(out)}
-    assert status[(100.0, math.inf)] == "ok"
-    assert status[(100.0, 1)].startswith("error: |tau| reaches") and "controller.tau_max=1" in status[(100.0, 1)]
-    assert status[(1e12, math.inf)].startswith("error: simulation with eso3 diverged")
+    rows = {(r["omega_o"], r["overrides"]["controller.tau_max"]): r for r in read_rows(out)}
+    assert rows[(100.0, math.inf)]["status"] == "ok"
+    assert rows[(100.0, 1)]["status"] == "error"
+    assert rows[(100.0, 1)]["error"].startswith("|tau| reaches") and "controller.tau_max=1" in rows[(100.0, 1)]["error"]
+    assert rows[(1e12, math.inf)]["status"] == "error"
+    assert rows[(1e12, math.inf)]["error"].startswith("simulation with eso3 diverged")
     assert sweep(runs, out, n_jobs=1, progress=False) == {"done": 0, "skipped": 4}  # the rerun does not abort
 
 
@@ -163,9 +165,10 @@ def test_a_mount_run_that_raises_is_a_row_and_its_batch_completes(tmp_path):
     out = tmp_path / "m.jsonl"
     runs = grid("mount", ["eso3", "eso13"], [140.0], [0], {"T": "0.5", "t_from": "0"})
     assert sweep(runs, out, progress=False) == {"done": 2, "skipped": 0}
-    status = {r["observer"]: r["status"] for r in read_rows(out)}
-    assert status["eso3"] == "ok"  # replayed although its batch-mate cannot be built
-    assert status["eso13"].startswith("error: observer eso13 at omega_o=140 cannot be represented")
+    rows = {r["observer"]: r for r in read_rows(out)}
+    assert rows["eso3"]["status"] == "ok" and rows["eso3"]["wall_s"] > 0  # replayed although its batch-mate cannot
+    assert rows["eso13"]["status"] == "error" and rows["eso13"]["wall_s"] == 0  # be built, and never ran
+    assert rows["eso13"]["error"].startswith("observer eso13 at omega_o=140 cannot be represented")
 
 
 def test_two_sweeps_on_one_file_the_second_is_refused(tmp_path):
@@ -228,7 +231,7 @@ def _limited(argv, size):
     """The CLI in a process whose files cannot grow past ``size`` bytes: a disk that fills up."""
     code = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
             f"resource.setrlimit(resource.RLIMIT_FSIZE, ({size}, {size})); "
-            f"from adrc_mj.cli import main; sys.exit(main({argv!r}))")
+            f"from adrc_mj.front.cli import main; sys.exit(main({argv!r}))")
     return subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, timeout=120)
 
 
@@ -279,7 +282,7 @@ def test_readers_skip_a_cut_last_line_and_leave_the_file_alone(tmp_path, capsys)
 
 def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_rows(tmp_path):
     out = tmp_path / "s.jsonl"
-    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-m", "adrc_mj.cli", "sweep", "--scenario",
+    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-m", "adrc_mj.front.cli", "sweep", "--scenario",
                              "sim-noisy", "--omega-o", "10:1000:300:log", "--seeds", "3", "--out", str(out),
                              "--no-progress", "--jobs", "2"], stderr=subprocess.PIPE, text=True)
     try:
@@ -322,7 +325,7 @@ def test_cli_refuses_unbounded_requests_with_the_value_and_the_limit(tmp_path, c
 @pytest.mark.parametrize("overrides", [{"T": 1e9}, {"dt": 1e-12}])
 def test_a_linear_run_out_of_proportion_is_refused_before_it_starts(overrides):
     from adrc_mj import simulate
-    from adrc_mj.expectation import expected_costs
+    from adrc_mj.study.expectation import expected_costs
     from adrc_mj.tuning import tune
     with pytest.raises(ValueError, match="output samples.*not allowed"):
         simulate("sim-clean", "eso3", overrides=overrides)
@@ -333,20 +336,26 @@ def test_a_linear_run_out_of_proportion_is_refused_before_it_starts(overrides):
 
 
 def test_expected_costs_refuse_a_run_whose_covariances_exceed_the_memory_limit():
-    from adrc_mj.expectation import expected_costs
+    from adrc_mj.study.expectation import expected_costs
     # 2e7 samples: quick by the time bound, but 5-11 GB of per-chunk covariances
     with pytest.raises(ValueError, match=r"T=20000, dt=0.001 .* needs about 4.66 GiB of memory"):
         expected_costs("sim-noisy", "eso3", overrides={"T": 2e4})
 
 
-@pytest.mark.parametrize("override", ["T=1e9", "mount.disturbance.amplitude=1e300"])
-def test_table3_with_rows_that_could_not_be_computed_exits_nonzero(capsys, override):
+def test_table3_with_rows_that_could_not_be_computed_exits_nonzero(capsys):
     import warnings
 
-    from adrc_mj.cli import main
+    from adrc_mj.front.cli import main
     with warnings.catch_warnings(record=True) as caught:  # MuJoCo's resets warn, one per simulation
         warnings.simplefilter("always")
-        assert main(["table", "3", "--set", override]) == 2
-    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == (6 if "amplitude" in override else 0)
+        assert main(["table", "3", "--set", "mount.disturbance.amplitude=1e300"]) == 2
+    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == 6
     out, err = capsys.readouterr()
-    assert out.count("| error: ") == 6 and "Table 3: no result for eso3, eso5, reso" in err
+    assert out.count("| failed |") == 6 and "Table 3: no result for eso3, eso5, reso" in err
+
+
+def test_table3_beyond_the_time_limit_is_refused_before_it_runs(capsys):
+    from adrc_mj.front.cli import main
+    start = time.perf_counter()
+    assert main(["table", "3", "--set", "T=1e9"]) == 2
+    assert "it would take at least about" in capsys.readouterr().err and time.perf_counter() - start < 10

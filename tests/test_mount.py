@@ -8,11 +8,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from adrc_mj.friction import LuGreParams
-from adrc_mj.mount import (ELEVATION_FRICTION, ENCODER_QUANTUM, DisturbanceParams, ElevationHold, EncoderParams,
-                           Mount, MountParams, model_path)
+from adrc_mj.core.friction import LuGreParams
+from adrc_mj.mount.model import (ELEVATION_FRICTION, ENCODER_QUANTUM, DisturbanceParams, ElevationHold, EncoderParams,
+                                  Friction, MountParams, model_path)
+from adrc_mj.mount.plant import Mount
 
-QUIET = MountParams(friction_az=None, friction_el=None, disturbance=DisturbanceParams(enabled=False))
+QUIET = MountParams(friction_az=Friction(enabled=False), friction_el=Friction(enabled=False),
+                    disturbance=DisturbanceParams(enabled=False))
 
 
 @pytest.fixture(scope="module")
@@ -326,7 +328,7 @@ def test_saturation_clips_and_reports_the_applied_torque():
 
 
 def test_disturbance_torque():
-    mt = Mount(MountParams(friction_az=None))
+    mt = Mount(MountParams(friction_az=Friction(enabled=False)))
     mt.reset()
     d = []
     for _ in range(1000):
@@ -431,7 +433,7 @@ def test_load_side_disturbance_is_a_torque_on_the_fork(share):
 
 
 def test_axis_parameters_set_the_two_mass_mode_and_inertias():
-    from adrc_mj.mount import AxisParams, model_for
+    from adrc_mj.mount.model import AxisParams, model_for
     axis = AxisParams(J=32.0, load_share=0.35, mode=58.0, zeta=0.08)
     m = model_for(MountParams(axis=axis))
     d = mujoco.MjData(m)
@@ -448,4 +450,25 @@ def test_axis_parameters_set_the_two_mass_mode_and_inertias():
     lam = np.linalg.eigvals(A)
     osc = lam[np.abs(lam.imag) > 1e-6][0]
     assert abs(osc) == pytest.approx(58.0, rel=1e-9) and -osc.real / abs(osc) == pytest.approx(0.08, rel=1e-9)
-    assert model_for(MountParams()) is not m and model_for(MountParams(axis=axis)) is m  # cached per axis
+    again = model_for(MountParams(axis=axis))  # a copy of the caller's own: writing it changes no other
+    again.jnt_stiffness[:] = 1.0
+    assert again is not m and m.jnt_stiffness[m.joint("az_flex").id] == K[1, 1]
+
+
+def test_a_run_leaves_nothing_behind_for_the_next_one():
+    """A, then B, then A in one process: A's numbers twice. B builds a Mount with an axis of its own (as the loop
+    analysis does) and scribbles over the models it was handed; none of it reaches A."""
+    from adrc_mj import simulate
+    from adrc_mj.mount.analysis import loop_eigenvalues
+    from adrc_mj.mount.model import AxisParams, load_model, model_for
+
+    def run_a():
+        return simulate("mount-estimated", "eso3", 140.0, {"T": 5.5}).costs
+
+    first = run_a()
+    stiffness = load_model().jnt_stiffness.copy()
+    loop_eigenvalues("eso3", 140.0, scenario="mount")
+    Mount(MountParams(axis=AxisParams(J=50.0, load_share=0.4, mode=120.0)))
+    load_model().body_inertia[:] = 5.0
+    model_for(MountParams()).jnt_stiffness[:] = 1.0
+    assert np.array_equal(load_model().jnt_stiffness, stiffness) and run_a() == first

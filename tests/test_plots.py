@@ -12,7 +12,7 @@ from matplotlib.transforms import Bbox
 
 from adrc_mj import OBSERVERS
 from adrc_mj.frequency import loop_lti
-from adrc_mj.plots import SPECTRUM_DECADES, bode_figure, mount_figure, simulation_figure, sweep_figure
+from adrc_mj.front.plots import SPECTRUM_DECADES, bode_figure, mount_figure, simulation_figure, sweep_figure
 
 MARK = to_hex("0.4")  # the colour of the marked frequencies, not an observer's
 

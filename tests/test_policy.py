@@ -2,14 +2,16 @@
 import numpy as np
 import pytest
 
-from adrc_mj.controller import Controller
-from adrc_mj.friction import LuGre, LuGreParams
-from adrc_mj.observers import make_observer
-from adrc_mj.policy import ADRCPolicy
+from adrc_mj.core.controller import Controller
+from adrc_mj.core.friction import LuGre, LuGreParams
+from adrc_mj.core.observers import make_observer
+from adrc_mj.mount.model import Friction
+from adrc_mj.mount.policy import ADRCPolicy
+from adrc_mj.mount.scenario import MountController
 
 
 def test_policy_runs_the_exact_zoh_observer():
-    pol = ADRCPolicy("am-eso5", 300.0, Ts=1e-3, controller=Controller(J_hat=30.0, t_on=0.0), friction=None)
+    pol = ADRCPolicy("am-eso5", 300.0, Ts=1e-3, controller=Controller(J_hat=30.0, t_on=0.0))  # h_m_hat = 0
     disc = make_observer("am-eso5", 300.0).discretise(1e-3)
     rng = np.random.default_rng(0)
     x = np.zeros(disc.Ad.shape[0])
@@ -43,8 +45,8 @@ def test_observer_is_fed_the_applied_torque():
 
 def test_h_m_hat_is_the_scaled_lugre_model_on_the_estimated_velocity():
     params = LuGreParams()
-    pol = ADRCPolicy("eso3", 100.0, controller=Controller(J_hat=30.0, t_on=0.0), friction=params,
-                     friction_scale=1.2)
+    model = Friction(level=1.2, viscous=1.2, lugre=params)
+    pol = ADRCPolicy("eso3", 100.0, controller=MountController(J_hat=30.0, t_on=0.0, friction_model=model))
     ref = LuGre(params.scaled(1.2))
     for k in range(20):
         dq_d = 1e-3 * np.cos(0.1 * k)
@@ -81,8 +83,10 @@ def test_call_order_and_bad_input_are_errors():
 def test_a_batch_refuses_bad_observations_and_names_the_controller_that_diverged():
     pol = ADRCPolicy("reso", 80.0, n=3)
     obs = np.zeros((3, 5))
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match=r"a batch of 2 observations .* build the policy with n=2"):
         pol(np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="shape"):
+        pol(np.zeros((3, 4)))
     bad = obs.copy()
     bad[1, 2] = np.nan
     with pytest.raises(ValueError, match="finite"):
@@ -101,7 +105,7 @@ def test_a_batch_refuses_bad_observations_and_names_the_controller_that_diverged
 
 def test_a_batch_on_the_worker_pool_is_bit_for_bit_each_controller_alone():
     # 64 controllers: the step is shared between the caller and the pool's workers (chunks of 32)
-    from adrc_mj import engine as E
+    from adrc_mj.mount import engine as E
 
     n, rng = 64, np.random.default_rng(3)
     batch = ADRCPolicy.stack([ADRCPolicy(obs, w, n=n // 4) for obs, w in

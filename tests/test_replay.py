@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from adrc_mj import OBSERVERS, replay_many, simulate
-from adrc_mj.metrics import ARCSEC, amplitude_spectrum
-from adrc_mj.paper import paper_row
-from adrc_mj.replay import Diverged
+from adrc_mj.core.metrics import ARCSEC, amplitude_spectrum
+from adrc_mj.core.paper import paper_row
+from adrc_mj.mount.replay import Diverged
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_replay_is_repeatable_with_encoder_noise():
 
 def test_soft_pd_leans_on_the_friction_model_a_stiffer_one_does_not():
     def J_e(scale, kp, kd):
-        ov = {"friction_scale": scale, "controller.kp": kp, "controller.kd": kd}
+        ov = {"controller.friction_model.level": scale, "controller.kp": kp, "controller.kd": kd}
         return simulate("mount-estimated", "eso3", 140.0, ov).costs["J_e"]
     assert J_e(1.1, 4, 4) > 5 * J_e(1.0, 4, 4)  # kp = kd = 4: a 10 % friction-model error costs >5x in J_e
     assert J_e(1.1, 100, 20) < 2 * J_e(1.0, 100, 20)

@@ -19,7 +19,8 @@ from importlib.metadata import version
 import numpy as np
 import pytest
 
-from adrc_mj.report import QUICK_VIDEO_SECONDS, _write_atomic, build_report
+from adrc_mj.core.files import atomic_path
+from adrc_mj.front.report import QUICK_VIDEO_SECONDS, build_report
 
 CHROMIUM = shutil.which("chromium")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
@@ -28,11 +29,10 @@ NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 # an attribute, CSS url() or @import that would load from a host: http://, https:// or protocol-relative //
 NETWORK = re.compile(r"""(?:\b(?:src|href|poster|srcset|action|data)\s*=\s*["']?|url\(\s*["']?|@import\s+["']?)"""
                      r"""\s*(?:https?:)?//""", re.IGNORECASE)
-COSTS = ("J_e", "J_u", "J_f")
 
 
 def cli(*argv):
-    return subprocess.run([sys.executable, "-m", "adrc_mj.cli", *argv], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "adrc_mj.front.cli", *argv], capture_output=True, text=True,
                           timeout=600)
 
 
@@ -101,34 +101,22 @@ def test_html_references_no_network_resource_and_leaves_only_the_page(report):
         assert f"report: {step}" in stderr
 
 
-@pytest.mark.parametrize("number", [1, 2])
-def test_linear_tables_hold_what_the_table_command_prints(page, number):
+@pytest.mark.parametrize("number", [1, 2, 3])
+def test_tables_hold_what_the_table_command_prints(page, number):
     title, header, rows = cli_table(number)
     table = dom_table(page[0], f"table-{number}")
     dom_header, *dom_rows = table["rows"]
     assert table["caption"] == title.split("; each cell:")[0] + "; diff: the relative difference"
-    assert dom_header == [h for name in header
-                          for h in ((name, f"paper {name}", f"{name} diff") if name in COSTS else (name,))]
+    costs = [name for name, cell in zip(header, rows[0]) if " / " in cell]
+    assert costs and dom_header == [h for name in header
+                                    for h in ((name, f"paper {name}", f"{name} diff") if name in costs else (name,))]
     assert len(dom_rows) == len(rows) == 6
     for ours, shown in zip(rows, dom_rows):  # every number, in the CLI's order: ours, std, paper, diff, sd
         assert NUMBER.findall(" ".join(shown)) == NUMBER.findall(" ".join(ours))
-
-
-def test_mount_table_holds_what_the_table_command_prints_and_the_differences(page):
-    title, header, rows = cli_table(3)
-    table = dom_table(page[0], "table-3")
-    dom_header, *dom_rows = table["rows"]
-    assert table["caption"].startswith(title)
-    kept = [i for i, name in enumerate(dom_header) if not name.endswith(" diff")]
-    assert [dom_header[i] for i in kept] == header
-    assert len(dom_rows) == len(rows) == 6
-    for ours, shown in zip(rows, dom_rows):
-        assert [shown[i] for i in kept] == ours
-        for cost in ("J_e", "J_u"):
-            d = dom_header.index(f"{cost} diff")
-            assert dom_header[d - 1].startswith(f"paper {cost}")
+        for name in costs:  # and each difference is ours against the paper's
+            d = dom_header.index(f"{name} diff")
             mine, paper = float(NUMBER.match(shown[d - 2])[0]), float(shown[d - 1])
-            assert shown[d] == f"{100 * (mine / paper - 1):+.1f}%"
+            assert shown[d].split(",")[0] == f"{100 * (mine / paper - 1):+.1f}%"
 
 
 def test_figures_and_video_are_embedded_and_decode(page):
@@ -150,8 +138,8 @@ def test_figures_and_video_are_embedded_and_decode(page):
 def test_parameters_and_versions(page):
     import mujoco
 
-    from adrc_mj.mount import model_path
-    from adrc_mj.scenarios import UNKNOWNS
+    from adrc_mj.mount.model import model_path
+    from adrc_mj.mount.identify import UNKNOWNS
     tab = page[0]
     header, *rows = dom_table(tab, "unknowns")["rows"]
     fit = json.loads(model_path("identified.json").read_text())["unknowns"]
@@ -193,9 +181,10 @@ def test_interrupted_write_keeps_the_old_page(tmp_path, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(os, "replace", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        _write_atomic(page, "new " * 1000)
+    with pytest.raises(KeyboardInterrupt), atomic_path(page) as part:
+        part.write_text("new " * 1000)
     assert page.read_text() == "old" and os.listdir(tmp_path) == ["index.html"]
     monkeypatch.undo()
-    _write_atomic(page, "new")
+    with atomic_path(page) as part:
+        part.write_text("new")
     assert page.read_text() == "new" and oct(page.stat().st_mode & 0o777) == oct(0o644)

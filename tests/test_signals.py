@@ -8,9 +8,9 @@ import pytest
 
 import adrc_mj  # noqa: F401
 from adrc_mj import replay_many
-from adrc_mj.friction import LuGre
-from adrc_mj.metrics import ARCSEC, amplitude_spectrum
-from adrc_mj.mount import ENCODER_QUANTUM
+from adrc_mj.core.friction import LuGre
+from adrc_mj.core.metrics import ARCSEC, amplitude_spectrum
+from adrc_mj.mount.model import ENCODER_QUANTUM
 from adrc_mj.scenarios import SCENARIOS
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
@@ -64,7 +64,7 @@ def test_recorded_signals_rebuild_eq3(reso):
 
 def test_recorded_h_m_hat_is_the_friction_model_on_the_estimated_velocity(reso):
     s = reso.signals
-    model = LuGre(SCN.friction_model)
+    model = LuGre(SCN.controller.friction_model.params())
     t0 = np.arange(len(s["q"])) * 1e-3  # the start of each period
     dq_d = 2.89e-4 * 0.4 * np.pi * np.cos(0.4 * np.pi * t0)
     h = [model.step(v - ed, 1e-3) for v, ed in zip(dq_d, s["e_dot_hat"])]

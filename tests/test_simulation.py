@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from adrc_mj import OBSERVERS, linear, make_observer, simulate
-from adrc_mj.metrics import COSTS, simpson_weights
-from adrc_mj.observers import paper_kappa
-from adrc_mj.paper import TABLES, paper_row
+from adrc_mj import OBSERVERS, make_observer, simulate
+from adrc_mj.study import linear
+from adrc_mj.core.metrics import COSTS, simpson_weights
+from adrc_mj.core.observers import paper_kappa
+from adrc_mj.core.paper import TABLES, paper_row
 from adrc_mj.scenarios import get_scenario
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from adrc_mj import simulate
-from adrc_mj.sweep import CutRowWarning, export, grid, parse_omegas, read_rows, sweep
+from adrc_mj.front.sweep import CutRowWarning, export, grid, parse_omegas, read_rows, sweep
 
 pytest.importorskip("dask.distributed")
 SHORT = {"T": "6"}
@@ -81,8 +81,8 @@ def test_unstable_points_are_rows_not_errors(tmp_path):
     sweep(grid("sim-clean", ["am-reso", "reso"], [60.0, 10.0], [0], SHORT), out, "local", n_jobs=1,
           progress=False)
     status = {(r["observer"], r["omega_o"]): r["status"] for r in read_rows(out)}
-    assert status[("am-reso", 60.0)] == "observer unstable"  # inside AM RESO's band 32-121 rad/s
-    assert status[("reso", 10.0)] == "observer unstable"  # Luenberger RESO below 0.97 omega_r
+    assert status[("am-reso", 60.0)] == "unstable"  # inside AM RESO's band 32-121 rad/s
+    assert status[("reso", 10.0)] == "unstable"  # Luenberger RESO below 0.97 omega_r
     assert status[("reso", 60.0)] == "ok"
 
 
@@ -113,7 +113,7 @@ def test_a_listener_that_is_no_dask_scheduler_is_an_error_not_a_hang():
     import socket
     import threading
 
-    from adrc_mj.sweep import _dask_client
+    from adrc_mj.core.backends import dask_client
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen()
@@ -121,7 +121,7 @@ def test_a_listener_that_is_no_dask_scheduler_is_an_error_not_a_hang():
     threading.Thread(target=lambda: accepted.append(server.accept()), daemon=True).start()  # accept, never reply
     address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
     with pytest.raises(ValueError, match=f"no Dask scheduler answers at --address '{address}'"):
-        _dask_client(address, wait=2.0)
+        dask_client(address, wait=2.0)
     server.close()
 
 
@@ -144,7 +144,7 @@ def test_export_csv_and_parquet(tmp_path):
 
 
 def test_sweep_cli_and_plot(tmp_path, capsys):
-    from adrc_mj.cli import main
+    from adrc_mj.front.cli import main
     out = tmp_path / "cli.jsonl"
     argv = ["sweep", "--scenario", "sim-noisy", "--observer", "eso3,am-reso", "--omega-o", "20:2000:5:log",
             "--set", "T=4", "--out", str(out), "--no-progress", "--jobs", "1"]
@@ -176,7 +176,7 @@ def test_ray_gives_the_same_numbers(tmp_path):
 
 
 def test_mount_runs_are_one_batch_with_the_numbers_of_single_runs(tmp_path):
-    from adrc_mj.sweep import evaluate, grid, read_rows, sweep
+    from adrc_mj.front.sweep import evaluate, grid, read_rows, sweep
     runs = grid("mount", ["eso3", "am-reso"], [140.0, 200.0], [0], {"T": "5.5"})  # am-reso at 200: unstable
     out = tmp_path / "mount.jsonl"
     assert sweep(runs, out, progress=False)["done"] == 4
@@ -185,4 +185,4 @@ def test_mount_runs_are_one_batch_with_the_numbers_of_single_runs(tmp_path):
         single = evaluate("mount", r.observer, r.omega_o, dict(r.overrides), seeds=(r.seed,))
         row = rows[(r.observer, r.omega_o)]
         assert row["status"] == single["status"] and row.get("J_e") == single.get("J_e")
-    assert rows[("am-reso", 200.0)]["status"] == "observer unstable"
+    assert rows[("am-reso", 200.0)]["status"] == "unstable"

@@ -1,7 +1,7 @@
 import pytest
 
 from adrc_mj import simulate, tune
-from adrc_mj.paper import paper_row
+from adrc_mj.core.paper import paper_row
 
 
 @pytest.mark.parametrize("obs", ["eso3", "reso", "am-eso5"])
@@ -21,7 +21,7 @@ def test_unreachable_target_is_a_clear_error():
 
 
 def test_minimize_finds_a_local_minimum_of_the_expected_tracking_error():
-    from adrc_mj.expectation import expected_costs
+    from adrc_mj.study.expectation import expected_costs
     from adrc_mj.tuning import minimize
     omega, J_e = minimize("reso", "sim-noisy", "J_e", bracket=(20.0, 2000.0), points=21, max_J_u=100.0)
     assert expected_costs("sim-noisy", "reso", omega, std=False)["J_e"] == pytest.approx(J_e, rel=1e-12)
@@ -32,7 +32,7 @@ def test_minimize_finds_a_local_minimum_of_the_expected_tracking_error():
 
 
 def test_minimize_with_an_active_effort_bound_lands_on_it():
-    from adrc_mj.expectation import expected_costs
+    from adrc_mj.study.expectation import expected_costs
     from adrc_mj.tuning import minimize
     omega, J_e = minimize("eso3", "sim-noisy", "J_e", bracket=(20.0, 2000.0), points=21, max_J_u=100.0)
     row = expected_costs("sim-noisy", "eso3", omega, std=False)

@@ -13,7 +13,7 @@ import pytest  # noqa: E402
 imageio = pytest.importorskip("imageio.v2")
 pytest.importorskip("imageio_ffmpeg")
 
-from adrc_mj.video import render_still, render_video  # noqa: E402
+from adrc_mj.front.video import render_still, render_video  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_full_disk_is_an_error_and_leaves_no_file(tmp_path):
 def test_ctrl_c_keeps_the_previous_video_and_leaves_no_partial_file(tmp_path):
     out = tmp_path / "mount.mp4"
     out.write_bytes(b"the previous video")
-    proc = subprocess.Popen([sys.executable, "-m", "adrc_mj.cli", "video", "--seconds", "60", "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "adrc_mj.front.cli", "video", "--seconds", "60", "--out", str(out),
                              "--no-progress"], stderr=subprocess.PIPE)
     part = tmp_path / ".mount.mp4.part.mp4"
     deadline = time.monotonic() + 60

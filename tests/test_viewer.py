@@ -246,7 +246,7 @@ def test_view_without_a_display_is_a_clear_error_not_a_traceback():
     (dict(fps=0), "fps=0 is not allowed"),
 ])
 def test_bad_view_arguments_are_errors_before_any_window(kwargs, word):
-    from adrc_mj.viewer import view
+    from adrc_mj.front.viewer import view
 
     with pytest.raises(ValueError, match=word):
         view(**kwargs)

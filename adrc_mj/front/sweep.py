@@ -18,10 +18,7 @@ import json
 import math
 import numbers
 import os
-import socket
 import stat
-import tempfile
-import threading
 import time
 import warnings
 from collections.abc import Mapping
@@ -29,19 +26,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .observers import Unstable, parse_name
-from .scenarios import get_scenario
-from .validation import check_budget, check_number, check_seed
+from adrc_mj.core.backends import check_jobs, parallel_backend
+from adrc_mj.core.observers import Unstable, parse_name
+from adrc_mj.core.validation import check_budget, check_number, check_seed
+from adrc_mj.mount.replay import MOUNT_BATCH, STATUSES
+from adrc_mj.scenarios import get_scenario
 
-BACKENDS = ("local", "dask", "ray")
 FIELDS = ("scenario", "observer", "omega_o", "seed", "overrides", "status", "J_e", "J_u", "J_f", "J_f_true",
           "wall_s")
+#: a row's status: one of the replay's (ok, saturated, diverged, unstable, failed), or error (its run raised)
+ROW_STATUSES = (*STATUSES, "error")
 # Memory per run of a grid: the Run, its key in the set of done runs, and its row when read back to resume
 # (measured: about 250 bytes for the first two, 1-1.5 kB for a row).
 BYTES_PER_RUN = 2048
 MAX_LINE = 2**20  # a row is under 1 kB; a longer line is no row, and is not read whole into memory
-JOBS_PER_CORE = 4  # local workers beyond the cores only cost memory (each process holds the simulator)
-MOUNT_BATCH = 64  # mount runs per compiled batch: enough to keep every core busy, few enough to lose on a kill
 
 
 class CutRowWarning(UserWarning):
@@ -116,14 +114,15 @@ def parse_omegas(text: str) -> list[float]:
 def grid(scenario: str, observers, omegas, seeds, overrides: dict | None = None) -> list[Run]:
     """The runs of the cartesian product. ``overrides`` maps a key to one value or a list of values (each list
     is one more axis of the grid). Every observer name, omega_o, seed and override value is checked, and the
-    grid's memory (:data:`BYTES_PER_RUN` a run) is checked against ``ADRC_MJ_MAX_MEMORY``, before anything runs."""
+    grid's memory (:data:`BYTES_PER_RUN` a run) is checked against ``ADRC_MJ_MAX_MEMORY``, before anything runs.
+    A value given twice on an axis (``80, 80.0``) is one point of the grid: each run is run once."""
     for name, axis, example in (("observers", observers, "['eso3', 'reso']"), ("omegas", omegas, "[80, 140]"),
                                 ("seeds", seeds, "range(5)")):
         if not isinstance(axis, (list, tuple, range, np.ndarray)):  # a string would be a list of letters
             raise ValueError(f"{name}={axis!r} is not allowed: a list (or range) of values, e.g. {example}")
     if overrides is not None and not isinstance(overrides, Mapping):
         raise ValueError(f"overrides={overrides!r} is not allowed: a dict of keys to a value or a list of values")
-    axes = [[(k, _value(v)) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
+    axes = [list(dict.fromkeys((k, _value(v)) for v in (vs if isinstance(vs, (list, tuple)) else [vs])))
             for k, vs in sorted((overrides or {}).items())]
     n_combos = math.prod(len(a) for a in axes)
     n_runs = len(observers) * len(omegas) * len(seeds) * n_combos
@@ -134,8 +133,9 @@ def grid(scenario: str, observers, omegas, seeds, overrides: dict | None = None)
             raise ValueError(f"the sweep's {name} are empty: the grid has no runs")
     for obs in observers:
         parse_name(obs)
-    omegas = [check_number("omega_o", w, 0, strict=True) for w in omegas]
-    seeds = [check_seed(s) for s in seeds]
+    observers = list(dict.fromkeys(observers))
+    omegas = list(dict.fromkeys(check_number("omega_o", w, 0, strict=True) for w in omegas))
+    seeds = list(dict.fromkeys(check_seed(s) for s in seeds))
     combos = [tuple(c) for c in itertools.product(*axes)]
     for combo in combos:
         get_scenario(scenario, dict(combo))  # a bad key or value fails now, naming it
@@ -144,38 +144,39 @@ def grid(scenario: str, observers, omegas, seeds, overrides: dict | None = None)
 
 
 def evaluate(scenario, observer: str, omega_o: float, overrides: dict | None = None, seeds=(0,)) -> dict:
-    """One row: the costs (means over ``seeds``) and a status. An unstable observer or loop, a diverging or
-    saturated mount run, is a row with its status (and no costs), not an error: it is a result of the sweep."""
-    from .replay import Diverged
-    from .simulation import simulate
+    """One row: the costs (means over ``seeds``) and a status (:data:`STATUSES`; ``error`` says why a run has no
+    costs). An unstable observer or loop, a diverging or saturated mount run, is a row with its status, not an
+    exception: it is a result of the sweep."""
+    from adrc_mj.mount.replay import Diverged
+    from adrc_mj.simulation import simulate
     row = {"observer": observer, "omega_o": float(omega_o)}
     try:
         row.update(simulate(scenario, observer, omega_o, overrides, seeds=seeds, trace=False).summary())
     except Unstable as err:
-        row["status"] = "observer unstable" if str(err).startswith("observer") else "loop unstable"
-        return row
+        return {**row, "status": "unstable", "error": str(err)}
     except Diverged as err:
-        row["status"] = f"diverged at t={err.t:.2f} s"
-        return row
-    row["status"] = (f"torque saturated {100 * row['saturated']:.0f} % of the time" if row.get("saturated")
-                     else "ok")
-    return row
+        return {**row, "status": "diverged", "error": str(err)}
+    return {**row, "status": "saturated" if row.get("saturated") else "ok"}
 
 
 def run_one(run: Run) -> dict:
     """Evaluate one run; the row carries everything needed to resume and to plot. A run that raises (omega_o =
-    1e12 overflows, a linear ``controller.tau_max`` is reached, MuJoCo gives up) is a row whose status is the
-    error: one grid point must not abort the sweep, and a rerun skips it like any other done run."""
+    1e12 overflows, a linear ``controller.tau_max`` is reached, MuJoCo gives up) is a row of status ``error``
+    with the message: one grid point must not abort the sweep, and a rerun skips it like any other done run."""
     start = time.perf_counter()
     try:
         row = evaluate(run.scenario, run.observer, run.omega_o, dict(run.overrides), seeds=(run.seed,))
     except (ValueError, ArithmeticError, RuntimeError) as err:  # not MemoryError, OSError, Ctrl-C: not results
-        row = {"status": f"error: {err}"}
+        row = {"status": "error", "error": str(err)}
+    return _row(run, row, time.perf_counter() - start)
+
+
+def _row(run: Run, result: dict, wall_s: float) -> dict:
     out = {"scenario": run.scenario, "observer": run.observer, "omega_o": float(run.omega_o), "seed": run.seed,
            "overrides": dict(run.overrides)}
-    out.update({k: row.get(k) for k in FIELDS if k not in out and k != "wall_s"})
-    out.update({k: v for k, v in row.items() if k not in out})  # mount extras: J_e_arcsec, saturated, ...
-    out["wall_s"] = time.perf_counter() - start
+    out.update({k: result.get(k) for k in FIELDS if k not in out and k != "wall_s"})
+    out.update({k: v for k, v in result.items() if k not in out})  # mount extras: J_e_arcsec, saturated, error
+    out["wall_s"] = wall_s
     return out
 
 
@@ -310,111 +311,8 @@ def _append(fh, path: str, row: dict) -> None:
                       f"kept, so the same command resumes once that is fixed") from None
 
 
-def _reachable(address: str, what: str, timeout: float = 5.0):
-    """Fail fast, naming the address, when nothing listens there (Ray would retry for minutes)."""
-    host, _, port = address.rpartition("://")[2].rpartition(":")
-    if not port.isdigit():
-        raise ValueError(f"--address {address!r} is not HOST:PORT (or SCHEME://HOST:PORT) for {what}")
-    try:
-        socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout).close()
-    except OSError as err:
-        raise ValueError(f"cannot reach the {what} at --address {address!r}: {err}") from None
-
-
-def _connect(connect, address: str, what: str, wait: float = 20.0):
-    """``connect()`` to the cluster at ``address``, or a ValueError naming it. Something that listens there but is
-    no Dask scheduler or Ray head can stall the handshake past the client's own timeouts (or send garbage that
-    reads as a frame of exabytes), so the connection is made in a daemon thread given ``wait`` seconds."""
-    _reachable(address, what)
-    box = {}
-
-    def run():
-        try:
-            box["result"] = connect()
-        except BaseException as err:  # noqa: BLE001 - any failure here means: no usable cluster
-            box["error"] = err
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    thread.join(wait)
-    if "result" not in box:
-        why = box.get("error", f"no answer within {wait:g} s")
-        raise ValueError(f"no {what} answers at --address {address!r}: {why}")
-    return box["result"]
-
-
-def _dask_client(address: str, wait: float = 20.0):
-    from dask.distributed import Client
-    return _connect(lambda: Client(address, timeout=10), address, "Dask scheduler", wait)
-
-
-@contextlib.contextmanager
-def _backend(backend: str, address: str | None, n_jobs: int | None):
-    """joblib parallel config for ``backend``; dask and ray start a local cluster without an address."""
-    import joblib
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
-    if backend == "local":
-        if address:
-            raise ValueError(f"--address {address!r} is for the dask and ray backends, not local")
-        with joblib.parallel_config(backend="loky", n_jobs=n_jobs or os.cpu_count()):
-            yield
-    elif backend == "dask":
-        try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError:
-            raise ValueError("backend 'dask' needs dask.distributed: pip install 'adrc-mj[dask]'") from None
-        with contextlib.ExitStack() as stack:
-            if address:
-                client = stack.enter_context(_dask_client(address))
-            else:
-                cluster = stack.enter_context(LocalCluster(n_workers=n_jobs or os.cpu_count(), threads_per_worker=1,
-                                                           processes=True, host="127.0.0.1",
-                                                           dashboard_address=None))
-                client = stack.enter_context(Client(cluster))
-            with joblib.parallel_config(backend="dask", n_jobs=-1, wait_for_workers_timeout=30, client=client):
-                yield
-    else:
-        try:
-            import ray
-        except ImportError:
-            raise ValueError("backend 'ray' needs ray: pip install 'adrc-mj[ray]'") from None
-        options = dict(include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
-        # Ray workers put the driver's working directory first on sys.path; started from a source checkout
-        # they would import its adrc_mj/ (which lacks models/ and envs/) instead of the installed package.
-        with contextlib.chdir(tempfile.gettempdir()):
-            if address and address != "auto":
-                _connect(lambda: ray.init(address=address, **options), address, "Ray cluster")
-            else:
-                try:
-                    ray.init(address=address, num_cpus=None if address else (n_jobs or os.cpu_count()), **options)
-                except (ConnectionError, RuntimeError, ValueError) as err:
-                    raise ValueError(f"cannot start or reach Ray (address {address!r}): {err}") from None
-        try:
-            yield
-        finally:
-            ray.shutdown()
-
-
-def replay_chunks(runs: list[dict], backend: str = "local") -> list:
-    """:func:`adrc_mj.replay_many` of ``runs`` under the active backend (inside :func:`_backend`), in order: in
-    this process on every core (``local``), or in batches of :data:`MOUNT_BATCH`, one per task on one thread
-    each (``dask``, ``ray``)."""
-    from .replay import replay_many
-    if backend == "local":
-        return replay_many(runs)
-    chunks = [runs[i:i + MOUNT_BATCH] for i in range(0, len(runs), MOUNT_BATCH)]
-    if backend == "ray":
-        import ray
-        task = ray.remote(num_cpus=1)(replay_many)
-        parts = ray.get([task.remote(c, nthread=1) for c in chunks])
-    else:
-        import joblib
-        parts = joblib.Parallel()(joblib.delayed(replay_many)(c, nthread=1) for c in chunks)
-    return [r for part in parts for r in part]
-
-
 def _is_mount(scenario) -> bool:
-    from .scenarios import MountScenario
+    from adrc_mj.mount.scenario import MountScenario
     return isinstance(get_scenario(scenario), MountScenario)
 
 
@@ -422,7 +320,7 @@ def _replay_each(items: list[dict], scenario) -> list:
     """``replay_many(items)``; if the batch raises, each run on its own, so that the one run that raises (an
     observer that cannot be built, a run too long to allow) gives its error in its place and the others their
     results, as :func:`run_one` does for a linear run."""
-    from .replay import replay_many
+    from adrc_mj.mount.replay import replay_many
     try:
         return replay_many(items, scenario=scenario)
     except (ValueError, ArithmeticError, RuntimeError) as err:  # as run_one: not MemoryError, OSError, Ctrl-C
@@ -432,7 +330,8 @@ def _replay_each(items: list[dict], scenario) -> list:
 
 
 def mount_rows(runs: list[Run]) -> list[dict]:
-    """Rows of mount runs (of one scenario or several), each scenario's runs replayed as one compiled batch."""
+    """Rows of mount runs (of one scenario or several), each scenario's runs replayed as one compiled batch. A
+    row's ``wall_s`` is its share of its batch's time, by the control periods it ran (none: 0)."""
     rows = [None] * len(runs)
     by_scenario: dict = {}
     for k, r in enumerate(runs):
@@ -441,51 +340,15 @@ def mount_rows(runs: list[Run]) -> list[dict]:
         start = time.perf_counter()
         results = _replay_each([{"observer": runs[k].observer, "omega_o": runs[k].omega_o, "seed": runs[k].seed,
                                  "overrides": dict(runs[k].overrides)} for k in ks], scenario)
-        wall = (time.perf_counter() - start) / len(ks)
-        for k, res in zip(ks, results):
-            r = runs[k]
-            status = {"status": f"error: {res}"} if isinstance(res, Exception) else _replay_status(res)
-            row = {"scenario": r.scenario, "observer": r.observer, "omega_o": float(r.omega_o), "seed": r.seed,
-                   "overrides": dict(r.overrides), **status, "wall_s": wall}
-            rows[k] = {**{f: row.get(f) for f in FIELDS}, **row}
+        wall = time.perf_counter() - start
+        periods = [0 if isinstance(res, Exception) else res.periods for res in results]
+        for k, res, n in zip(ks, results, periods):
+            if isinstance(res, Exception):
+                result = {"status": "error", "error": str(res)}
+            else:
+                result = {**(res.costs or {}), "status": res.status, **({"error": res.error} if res.error else {})}
+            rows[k] = _row(runs[k], result, wall * n / max(sum(periods), 1))
     return rows
-
-
-def evaluate_mount(scenario, items, overrides: dict | None = None, seeds=(0,)) -> list[dict]:
-    """:func:`evaluate` for several ``(observer, omega_o)`` of a mount scenario, all seeds in one batch: a row each,
-    costs averaged over the seeds (and ``_std`` with several), the status of the first seed that did not finish."""
-    combo = tuple(sorted((overrides or {}).items()))
-    runs = [Run(scenario, o, float(w), int(s), combo) for o, w in items for s in seeds]
-    rows = mount_rows(runs)
-    out = []
-    for j, (o, w) in enumerate(items):
-        mine = rows[j * len(seeds):(j + 1) * len(seeds)]
-        row = {"observer": o, "omega_o": float(w)}
-        bad = [r for r in mine if r.get("J_e") is None]
-        if bad:
-            out.append({**row, "status": bad[0]["status"]})
-            continue
-        for key in ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated"):
-            values = [r[key] for r in mine]
-            row[key] = float(np.mean(values))
-            if len(seeds) > 1:
-                row[key + "_std"] = float(np.std(values))
-        row["status"] = (f"torque saturated {100 * row['saturated']:.0f} % of the time" if row["saturated"]
-                         else "ok")
-        out.append(row)
-    return out
-
-
-def _replay_status(res) -> dict:
-    """A replay's costs and the status words of :func:`evaluate`."""
-    if res.status == "unstable":
-        return {"status": "observer unstable"}
-    if res.status == "diverged":
-        return {"status": res.error.split(" (")[0]}
-    if res.status == "failed":
-        return {"status": f"error: {res.error}"}
-    sat = res.costs["saturated"]
-    return {**res.costs, "status": f"torque saturated {100 * sat:.0f} % of the time" if sat else "ok"}
 
 
 def run_batch(runs: list[Run]) -> list[dict]:
@@ -532,20 +395,14 @@ def sweep(runs: list[Run], out, backend: str = "local", address: str | None = No
     from tqdm import tqdm
     if not runs:
         raise ValueError("the sweep's grid is empty: no runs")
-    if n_jobs is not None:
-        cores = os.cpu_count() or 1
-        high = math.inf if address else JOBS_PER_CORE * cores  # a cluster at an address has its own workers
-        if isinstance(n_jobs, bool) or not isinstance(n_jobs, numbers.Integral) or not 1 <= n_jobs <= high:
-            raise ValueError(f"n_jobs={n_jobs!r} is not allowed: an integer number of workers >= 1" +
-                             (f" and <= {high} ({JOBS_PER_CORE} per core of the {cores} here: more only cost "
-                              f"memory)" if address is None else ""))
+    check_jobs(n_jobs, address)
     path = os.fspath(out)
     done = 0
     with _locked(path) as fh:
         have = {_key_of(r) for r in read_rows(path, repair=True)}
         todo = [r for r in runs if r.key not in have]
         if todo:
-            with _backend(backend, address, n_jobs), \
+            with parallel_backend(backend, address, n_jobs), \
                     tqdm(total=len(runs), initial=len(runs) - len(todo), disable=not progress, unit="run") as bar:
                 for row in _results(todo, backend):
                     _append(fh, path, row)

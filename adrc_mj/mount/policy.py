@@ -17,58 +17,91 @@ import math
 
 import numpy as np
 
-from .controller import Controller
-from .friction import LuGreParams
-from .mount import TORQUE_LIMIT
-from .observers import make_observer
+from adrc_mj.core.controller import Controller
+from adrc_mj.core.observers import make_observer
+from adrc_mj.core.overrides import with_overrides
+from adrc_mj.core.validation import check_number
+from adrc_mj.mount import engine
+from adrc_mj.mount import layout
+from adrc_mj.mount.layout import ControllerRows
+from adrc_mj.mount.model import TORQUE_LIMIT
 
-_SCENARIO = object()  # default: the default mount scenario's (what the env runs)
+#: the scenario keys a policy takes (the rest belong to the mount: the env's ``make`` keywords)
+POLICY_KEYS = ("controller.", "observer.")
+#: the most controllers of one batch: each holds about 1 kB (its row, observer state and matrices)
+MAX_BATCH = 2**20
 
 
 class ADRCPolicy:
     """ADR controller of eq. (3) with any of the observers, sampled at ``Ts``; one controller or a batch.
 
-    ``friction`` is the controller's LuGre model for ``h_m_hat`` (None: ``h_m_hat = 0``), scaled by
-    ``friction_scale`` to model an identification mismatch (e.g. 0.8 or 1.2). Defaults match the
-    ``adrc_mj/TelescopeMount-v0`` env's default scenario (the identified mount): its controller (J_hat = 30 and the
-    identified kp, kd), its LuGre model, omega_r = 46.9, Ts = 1 ms, actions normalised by ``torque_limit`` = 50 N m. ``n`` controllers of the same kind act on a batch of
-    observations (the native vector env); :meth:`stack` joins different ones.
+    ``controller``: eq. (3)'s gains, switch-on and limit, and (a
+    :class:`~adrc_mj.mount.scenario.MountController`) the LuGre model of ``h_m_hat``; a plain
+    :class:`~adrc_mj.core.controller.Controller` has ``h_m_hat = 0``. Defaults match the
+    ``adrc_mj/TelescopeMount-v0`` env's default scenario (the identified mount): its controller (J_hat = 30, the
+    identified kp, kd and friction model), omega_r = 46.9, Ts = 1 ms, actions normalised by ``torque_limit`` = 50 N
+    m. :meth:`for_env` builds the controller of an env's own scenario (a custom axis gets its own J_hat). ``n``
+    controllers of the same kind act on a batch of observations (the native vector env); :meth:`stack` joins
+    different ones.
 
     As a gymnasium policy, ``action = policy(observation)`` reads the env's observation ``[encoder reading,
     q_d, q_d', q_d'', last applied torque, ...]`` (shape (5,), or (n, 5) for a batch): it first feeds each
     observer the torque applied over the previous step, then returns the new command as a fraction of
     ``torque_limit``. A command beyond +-1 is saturated by the env's actuator, which counts it
-    (``info["saturated"]``) and observes the applied torque. The arithmetic is :mod:`adrc_mj.engine`'s, compiled:
-    the same code that runs the replay.
+    (``info["saturated"]``) and observes the applied torque. The arithmetic is :mod:`adrc_mj.mount.engine`'s,
+    compiled: the same code that runs the replay.
     """
 
     def __init__(self, observer: str = "reso", omega_o: float = 80.0, *, omega_r: float = 46.9, Ts: float = 1e-3,
-                 controller: Controller | None = None, friction: LuGreParams | None = _SCENARIO,
-                 friction_scale: float = 1.0, kappa=None, torque_limit: float = TORQUE_LIMIT, n: int = 1):
-        if controller is None or friction is _SCENARIO:
-            from .scenarios import SCENARIOS
-            default = SCENARIOS["mount"]
-            controller = default.controller if controller is None else controller
-            friction = (default.friction_model or default.mount.friction_az) if friction is _SCENARIO else friction
+                 controller: Controller | None = None, kappa=None, torque_limit: float = TORQUE_LIMIT, n: int = 1):
+        if controller is None:
+            from adrc_mj.mount.scenario import MOUNT_SCENARIOS
+            controller = MOUNT_SCENARIOS["mount"].controller
+        if not isinstance(controller, Controller):
+            raise ValueError(f"controller={controller!r} is not allowed: a Controller (h_m_hat = 0) or a "
+                             f"MountController")
         self.controller = controller
-        if not (math.isfinite(torque_limit) and torque_limit > 0):
-            raise ValueError(f"torque_limit={torque_limit!r} is not allowed: a finite number > 0 (N m)")
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            raise ValueError(f"n={n!r} is not allowed: the number of controllers, an integer >= 1")
+        check_number("torque_limit", torque_limit, 0, strict=True)
+        n = check_number("n", n, 1, MAX_BATCH, integer=True)
+        Ts = check_number("Ts", Ts, 1e-6, 1.0)  # s: a sampled controller from 1 MHz to 1 Hz
         self.observer = make_observer(observer, omega_o, omega_r=omega_r, kappa=kappa)
         disc = self.observer.discretise(Ts)
         step = np.hstack([disc.Ad, disc.Bd])  # x+ = [Ad Bd] [x, y, u]
         om = np.vstack([step, disc.C @ step])  # ... and the next estimate C x+, in one product
-        model = None if friction is None else friction.scaled(friction_scale)
-        from .engine import ControllerRows
-
-        row = ControllerRows.row(self.controller, Ts, model)
+        if not np.isfinite(om).all():
+            raise ValueError(f"observer {observer} at omega_o={omega_o:g} and Ts={Ts:g} s has no finite discrete "
+                             f"form (omega_o Ts = {omega_o * Ts:.3g})")
+        model = getattr(controller, "friction_model", None)
+        row = ControllerRows.row(self.controller, Ts, model.params() if model is not None else None)
         self._set(ControllerRows(np.tile(row, (n, 1)), [om] * n), np.full(n, float(torque_limit)), Ts)
 
-    def _set(self, rows, torque_limits, Ts) -> None:
-        from . import engine
+    @classmethod
+    def for_scenario(cls, scenario, observer: str, omega_o: float, n: int = 1, overrides: dict | None = None,
+                     kappa=None) -> "ADRCPolicy":
+        """The controller of a mount scenario (a :class:`~adrc_mj.mount.scenario.MountScenario`): its gains and
+        friction model (``controller.*``), omega_r (``observer.omega_r``), period and torque limit
+        (:data:`TORQUE_LIMIT` where the mount has none), with ``overrides`` of the controller and observer keys."""
+        scn = with_overrides(scenario, _policy_overrides(overrides))
+        limit = scn.mount.torque_limit if math.isfinite(scn.mount.torque_limit) else TORQUE_LIMIT
+        return cls(observer, omega_o, omega_r=scn.observer.omega_r, Ts=scn.mount.Ts, controller=scn.controller,
+                   kappa=kappa, torque_limit=limit, n=n)
 
-        self._e = engine
+    @classmethod
+    def for_env(cls, env, observer: str, omega_o: float, overrides: dict | None = None, kappa=None) -> "ADRCPolicy":
+        """The controller of an ``adrc_mj/TelescopeMount-v0`` env (single, through its wrappers, or the native
+        vector env, one controller per copy): the env's own scenario, its torque limit, and ``overrides`` of the
+        controller keys (``{"controller.friction_model.level": 1.2}``), which the env itself does not take."""
+        env = getattr(env, "unwrapped", env)
+        scn = getattr(env, "scenario", None)
+        if scn is None:
+            raise ValueError(f"env={env!r} is not an adrc_mj/TelescopeMount-v0 env (it has no scenario)")
+        policy = cls.for_scenario(scn, observer, omega_o, n=getattr(env, "num_envs", 1), overrides=overrides,
+                                  kappa=kappa)
+        policy._limits[:] = env.torque_limit
+        policy.torque_limit = float(env.torque_limit)
+        return policy
+
+    def _set(self, rows, torque_limits, Ts) -> None:
         self.rows, self.Ts, self._limits = rows, Ts, torque_limits
         self.torque_limit = float(torque_limits[0])
         self.n = len(rows.C)
@@ -81,8 +114,6 @@ class ADRCPolicy:
         Ts = {p.Ts for p in policies}
         if len(Ts) != 1:
             raise ValueError(f"stacked controllers share the sample period; got Ts = {sorted(Ts)}")
-        from .engine import ControllerRows
-
         out = cls.__new__(cls)
         out.controller, out.observer = policies[0].controller, policies[0].observer
         out._set(ControllerRows.concat([p.rows for p in policies]), np.concatenate([p._limits for p in policies]),
@@ -90,7 +121,7 @@ class ADRCPolicy:
         return out
 
     def _col(self, name: str) -> np.ndarray:
-        return self.rows.C[:, getattr(self._e, "C_" + name)]
+        return self.rows.C[:, getattr(layout, "C_" + name)]
 
     def _scalar(name):  # noqa: N805 - the estimates of the first (or only) controller
         return property(lambda self: float(self._col(name)[0]), doc=f"Controller 0's {name}.")
@@ -121,11 +152,15 @@ class ADRCPolicy:
         single = obs.ndim == 1
         if single:
             obs = obs[None]
-        if obs.ndim != 2 or obs.shape[0] != self.n or obs.shape[1] < 5:
+        if obs.ndim != 2 or obs.shape[1] < 5:
             raise ValueError(f"observation of shape {np.shape(observation)} is not allowed: ({self.n} x) >= 5 "
                              f"entries [encoder reading, q_d, q_d', q_d'', last applied torque, ...]")
+        if obs.shape[0] != self.n:
+            raise ValueError(f"a batch of {obs.shape[0]} observations is not allowed for {self.n} controller(s): build "
+                             f"the policy with n={obs.shape[0]} (or ADRCPolicy.for_env(envs, observer, omega_o), "
+                             f"one controller per copy)")
         action = np.empty((self.n, 1))
-        self._raise(self._e.policy_step(self.rows, obs, self._pending, self._limits, action[:, 0]), observation)
+        self._raise(engine.policy_step(self.rows, obs, self._pending, self._limits, action[:, 0]), observation)
         return action[0] if single else action
 
     def _raise(self, code: int, observation) -> None:
@@ -142,7 +177,7 @@ class ADRCPolicy:
         """Feed the observer the torque actually applied over the period that :meth:`torque` opened."""
         if not self._pending[0]:
             raise RuntimeError("update() before torque(): no measurement to correct the observer with")
-        self._e.policy_update(self.rows, 0, float(tau_applied))
+        engine.policy_update(self.rows, 0, float(tau_applied))
         self._pending[0] = False
 
     def torque(self, q_meas: float, q_d: float, dq_d: float) -> float:
@@ -152,6 +187,16 @@ class ADRCPolicy:
         if self.n != 1:
             raise ValueError(f"torque() is for one controller; this batch has {self.n}: call the policy")
         obs, tau = np.array([[q_meas, q_d, dq_d, 0.0, 0.0]]), np.empty(1)
-        self._raise(self._e.policy_step(self.rows, obs, np.zeros(1, dtype=np.bool_), np.ones(1), tau), obs[0, :3])
+        self._raise(engine.policy_step(self.rows, obs, np.zeros(1, dtype=np.bool_), np.ones(1), tau), obs[0, :3])
         self._pending[0] = True
         return float(tau[0])
+
+
+def _policy_overrides(overrides) -> dict:
+    """``overrides`` if every key is a controller's or an observer's, else ValueError naming where the key goes."""
+    overrides = dict(overrides or {})
+    for key in overrides:
+        if not str(key).startswith(POLICY_KEYS):
+            raise ValueError(f"override {key!r} is not the controller's: a policy takes controller.* and observer.* "
+                             f"keys; the mount's belong to the env (gym.make(..., {str(key).replace('.', '__')}=...))")
+    return overrides

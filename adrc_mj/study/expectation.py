@@ -33,11 +33,11 @@ import math
 import numpy as np
 from scipy.special import erf
 
-from . import linear
-from .metrics import COSTS, cost_signals
-from .observers import make_observer, parse_name
-from .paper import paper_omega
-from .scenarios import LinearScenario, get_scenario
+from adrc_mj.study import linear
+from adrc_mj.core.metrics import COSTS, cost_signals
+from adrc_mj.core.observers import make_observer, parse_name
+from adrc_mj.core.paper import paper_omega
+from adrc_mj.study.scenarios import LINEAR_SCENARIOS, LinearScenario, linear_scenario
 
 _TAU = COSTS.index("J_u")  # g = x^2; g = |x| for the others
 
@@ -115,7 +115,7 @@ def _expected(mu: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
 def _chunk_terms(run: linear.Run, P: np.ndarray):
     """Each cost's expectation and, per chunk, its Mehler vector alpha_c and matrix beta_c (module doc)."""
     sub, _ = _noise_states(run)
-    grid, (C, n, _) = run.grid, run.X.shape
+    grid, (C, _, _) = run.grid, run.X.shape
     k, p = len(sub), len(COSTS)
     mean = np.zeros(p)
     alpha, beta = np.zeros((C, p, k)), np.zeros((C, p, k, k))
@@ -152,10 +152,11 @@ def expected_costs(scenario="sim-noisy", observer="am-eso5", omega_o: float | No
     """``E[J_e], E[J_u], E[J_f], E[J_f_true]`` of ``observer`` in a linear ``scenario`` and, with ``std``, each
     cost's one-run standard deviation (``J_u_std`` exact, the others a lower bound within 6 %; module doc), and
     ``cost_dt``, the step of the cost grid."""
-    scn = get_scenario(scenario, overrides)
-    if not isinstance(scn, LinearScenario):
-        raise ValueError(f"expected costs are for the linear scenarios; {scn.name!r} is not linear-Gaussian "
+    if not isinstance(scenario, LinearScenario) and scenario not in LINEAR_SCENARIOS:
+        name = getattr(scenario, "name", scenario)
+        raise ValueError(f"expected costs are for the linear scenarios; {name!r} is not linear-Gaussian "
                          f"(friction, saturation): use Monte Carlo seeds there")
+    scn = linear_scenario(scenario, overrides)
     parse_name(observer)
     # measured 6-9 us and about 550 bytes per output sample (T = 20-2000 s, eso3): per-chunk covariances
     linear.check_request(scn, 1, seconds_per_sample=2e-6, bytes_per_sample=250)

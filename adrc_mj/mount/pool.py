@@ -1,5 +1,5 @@
 """The process's worker threads for compiled batch jobs too short for numba's own threads: a control period of a
-:class:`~adrc_mj.engine.MountEngine` (about 0.17 ms for 64 simulations) and a step of a batched
+:class:`~adrc_mj.mount.engine.MountEngine` (about 0.17 ms for 64 simulations) and a step of a batched
 :class:`~adrc_mj.ADRCPolicy` (about 8 us for 64 controllers). Every engine and policy of the process shares them.
 
 Why not numba's threads: OpenMP's sleeping threads took longer to wake than a period saved (0.43-0.50 ms a step
@@ -7,7 +7,7 @@ against 0.46 ms on one thread), and its spinning ones stalled the step whenever 
 core (1.1-1.5 ms). The workers here wait by yielding the core (``sched_yield``, about 5 ms), then nap 10 ms at a
 time.
 
-The protocol, all of it in compiled code (:mod:`adrc_mj.engine` holds the job kinds and the workers' loop):
+The protocol, all of it in compiled code (:mod:`adrc_mj.mount.engine` holds the job kinds and the workers' loop):
 
 - A caller that wins ``BUSY`` writes the job table, then gives each thread (itself 0, the workers 1, 2, ...) a home
   share of the job's chunks: one word per thread, ``seq << 40 | end << 20 | next``, stored with release order. A
@@ -31,6 +31,8 @@ import numba
 import numpy as np
 from numba import types
 from numba.extending import intrinsic
+
+from adrc_mj.core.jit import jit
 
 _I64 = types.Array(types.int64, 1, "C")
 
@@ -89,7 +91,7 @@ _CTL, JOB = 8 * (MAX_THREADS + 5), 16
 SPINS, NAP_US = 20000, 10000
 _M20, _SEQ_MASK = (1 << 20) - 1, (1 << 23) - 1
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = jit
 
 
 @_jit
@@ -186,7 +188,7 @@ def _stop(ctl):
 class Pool:
     """The worker threads, worker t running ``serve(ctl, job, t)`` until the stop word, and their control words.
 
-    They start on first use: numba's thread count minus the caller's (:func:`adrc_mj.engine.set_threads` resizes
+    They start on first use: numba's thread count minus the caller's (:func:`adrc_mj.mount.engine.set_threads` resizes
     them). They stop at exit, and a forked child starts with none, as it holds none of its parent's threads.
     """
 

@@ -18,7 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_hex  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from .observers import OBSERVERS, parse_name  # noqa: E402
+from adrc_mj.core.files import atomic_path  # noqa: E402
+from adrc_mj.core.observers import OBSERVERS, parse_name  # noqa: E402
 
 # A hue per structure, solid for the Luenberger observer and dashed for its AM counterpart: the paper compares the
 # two architectures of each structure, and a pair then reads as one colour.
@@ -54,8 +55,11 @@ def _finish(fig, path):
     if path is None:
         return fig
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as part:  # Ctrl-C while saving leaves no partial PNG
+            fig.savefig(part, dpi=120, format=os.path.splitext(path)[1][1:] or "png")
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -99,7 +103,7 @@ def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=(46.9, 75.0),
     """Figure 4: tracking error and control signal, each beside a zoom on ``zoom`` (s) where the 46.9 rad/s
     oscillation can be read, and the error's amplitude spectrum (log scale, ``marks`` in rad/s), for each mount
     Result over ``t >= t_from``."""
-    from .metrics import ARCSEC, amplitude_spectrum
+    from adrc_mj.core.metrics import ARCSEC, amplitude_spectrum
     fig, ax = _time_figure([["e", "ez"], ["tau", "tauz"], ["S", "S"]], (11, 10.5))
     _time_rows([(ax["e"], ax["ez"]), (ax["tau"], ax["tauz"])], results,
                [("tracking error e [arcsec]", lambda r: r.e * ARCSEC), ("control signal tau [N m]", lambda r: r.tau)],
@@ -130,7 +134,8 @@ def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=(46.9, 75.0),
 def _cost_labels(scenario) -> tuple[str, str]:
     """Axis labels of J_u and J_e: a linear scenario's costs are integrals over the run (:mod:`metrics`), the
     mount's are means over its window, as its Table 3."""
-    from .scenarios import MountScenario, get_scenario
+    from adrc_mj.mount.scenario import MountScenario
+    from adrc_mj.scenarios import get_scenario
     if isinstance(get_scenario(scenario), MountScenario):
         return "J_u = mean of tau^2 [N^2 m^2]", "J_e = mean of |e| [rad]"
     return "J_u = int tau^2 dt [N^2 m^2 s]", "J_e = int |e| dt [rad s]"
@@ -183,8 +188,8 @@ def sweep_figure(rows, path, title=None):
 
 
 def _marks(scn) -> dict:
-    from .frequency import FLEX_MODE
-    from .scenarios import MountScenario
+    from adrc_mj.frequency import FLEX_MODE
+    from adrc_mj.mount.scenario import MountScenario
     marks = {scn.observer.omega_r: ["omega_r"]}
     if isinstance(scn, MountScenario):
         marks.setdefault(scn.mount.disturbance.omega, []).append("disturbance")
@@ -196,8 +201,9 @@ def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | N
     """Magnitude and phase of w -> f_hat, w -> tau and tau* -> e for every observer (paper omega_o), with
     omega_r (and for the mount the disturbance and the flexible mode) marked; by default from 0.1 rad/s up to
     1e4 rad/s or the model's ``omega_max``, whichever is lower."""
-    from .frequency import CHANNELS, UNITS, freqresp, loop_lti, omega_grid
-    from .scenarios import MountScenario, get_scenario
+    from adrc_mj.frequency import CHANNELS, UNITS, freqresp, loop_lti, omega_grid
+    from adrc_mj.mount.scenario import MountScenario
+    from adrc_mj.scenarios import get_scenario
     scn = get_scenario(scenario, overrides)
     names = observers or OBSERVERS
     ltis = [loop_lti(scn, name) for name in names]
@@ -234,3 +240,34 @@ def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | N
         model = "linear plant, continuous"
     fig.suptitle(f"{scn.name}: regulated closed loop, controller on; {model}", fontsize=9)
     return _finish(fig, path)
+
+
+def paper_figure(scenario: str, out, seed: int = 0, overrides: dict | None = None) -> str:
+    """The paper's figure of ``scenario`` with its six observers at the paper's omega_o, as ``OUT/SCENARIO.png``:
+    Figure 1 or 2 (``sim-clean``, ``sim-noisy``: control error and control signal) or Figure 4 (``mount``: tracking
+    error, control signal and error spectrum; a run that diverges or saturates is named in a note, not drawn).
+    Returns the path."""
+    from adrc_mj.core.paper import paper_row
+    from adrc_mj.mount.replay import Diverged
+    from adrc_mj.simulation import simulate
+
+    path = os.path.join(out, f"{scenario}.png")
+    if scenario != "mount":
+        results = [simulate(scenario, obs, None, overrides, seed=seed) for obs in OBSERVERS]
+        simulation_figure(results, path, title=f"{scenario}: control error and control signal (paper's omega_o)")
+        return path
+    results, notes = [], []
+    for obs in OBSERVERS:
+        omega = paper_row(3, obs)["omega_o"]
+        try:
+            res = simulate("mount", obs, omega, overrides, seed=seed)
+        except Diverged as err:
+            notes.append(f"{obs} at omega_o={omega:g} diverged at t={err.t:.2f} s")
+            continue
+        if res.costs["saturated"]:  # a limit cycle at the torque limit would hide the other curves
+            notes.append(f"{obs} at omega_o={omega:g} unstable: torque saturated "
+                         f"{100 * res.costs['saturated']:.0f} % of the time (not drawn)")
+        else:
+            results.append(res)
+    mount_figure(results, path, notes=notes)
+    return path

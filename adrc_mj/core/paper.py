@@ -28,6 +28,8 @@ TABLES = {
         "am-eso5": (450.0, 2.62, 7.03),
         "am-reso": (450.0, 1.56, 4.77)}},
 }
+#: the J_e every observer of Tables 1-2 is tuned to (rad s)
+TARGET_JE = 0.01
 SCENARIO_TABLE = {"sim-clean": 1, "sim-noisy": 2, "mount": 3, "mount-estimated": 3}
 
 

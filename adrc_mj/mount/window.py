@@ -1,10 +1,11 @@
 """The mount in a window: MuJoCo's passive viewer (``mujoco.viewer.launch_passive``), paced to real time.
 
-:class:`MountViewer` is what ``TelescopeMountEnv(render_mode="human")`` draws into; :func:`view` replays the ADR
-controller in it (``adrc-mj view``). The picture is the video's (:mod:`adrc_mj.video`): the azimuth motion is
-exaggerated in a copy of the model and data that the simulation never reads (``exaggerate``, default x1000, view
-only), and the video's overlay (time, true azimuth and error, the controller, the exaggeration label, the error's
-strip chart) is drawn by the video's own code into an image that the viewer lays over the scene.
+:class:`MountViewer` is what ``TelescopeMountEnv(render_mode="human")`` draws into, and what ``adrc-mj view``
+(:func:`adrc_mj.front.viewer.view`) replays the ADR controller in. The picture is the video's
+(:mod:`adrc_mj.mount.render`): the azimuth motion is exaggerated in a copy of the model and data that the simulation
+never reads (``exaggerate``, default x1000, view only), and the video's overlay (time, true azimuth and error, the
+controller, the exaggeration label, the error's strip chart) is drawn into an image that the viewer lays over the
+scene.
 
 **Pacing.** The window is synced ``fps`` times per second of simulated time (30; syncing every 1 ms control
 period would cost far more than the simulation), and each sync waits until the wall clock has caught up with the
@@ -12,9 +13,9 @@ simulated time, so the mount moves in real time. A run slower than real time (re
 rather than rushed: no burst of frames to catch up.
 
 **The window** opens on the scene's fixed camera (Esc: the free camera, then mouse drag to turn it; Tab and
-Shift+Tab: MuJoCo's panels). Closing it ends :func:`view` (and makes :attr:`MountViewer.closed` true: a loop of
-env steps should stop there). It needs a display: without one, opening it raises a RuntimeError that says so
-and points to ``adrc-mj video``.
+Shift+Tab: MuJoCo's panels). Closing it makes :attr:`MountViewer.closed` true: a loop of env steps should stop
+there. It needs a display: without one, opening it raises a RuntimeError that says so and points to ``adrc-mj
+video``.
 """
 from __future__ import annotations
 
@@ -26,10 +27,9 @@ import warnings
 import mujoco
 import numpy as np
 
-from .video import (CAMERAS, SIZES, _check_args, _Overlay, azimuth_addresses, exaggerated_view,
-                    exaggeration_label)
+from adrc_mj.mount.render import Overlay, azimuth_addresses, check_view, exaggerated_view, exaggeration_label
 
-__all__ = ["FPS", "MountViewer", "view"]
+__all__ = ["FPS", "MountViewer"]
 
 #: Window syncs per second of simulated time.
 FPS = 30
@@ -43,14 +43,12 @@ class MountViewer:
     ``exaggerate``: factor on the azimuth joint angles in the view (1: true scale); ``observer`` and ``omega_o``
     (None: Table 3's for the observer) name the controller in the overlay, as the video does (without
     ``observer``, the overlay says the policy is the caller's); ``fps``: syncs per second of simulated time.
-    Bad values raise ValueError as :func:`adrc_mj.video.render_video` does.
+    Bad values raise ValueError as :func:`adrc_mj.front.video.render_video` does.
     """
 
     def __init__(self, exaggerate: float = 1000.0, observer: str | None = None, omega_o: float | None = None,
                  fps: int = FPS):
-        # the video's checks; the size, camera, quality, seed and duration here are placeholders it needs
-        self.omega_o, _, self.fps, _, self.exaggerate = _check_args(
-            observer or "reso", omega_o, 1.0, fps, SIZES[0], CAMERAS[0], exaggerate, "medium", 0)
+        self.omega_o, self.fps, self.exaggerate = check_view(observer or "reso", omega_o, fps, exaggerate)
         self.observer = observer
         self._handle = self._handover = None
         self._threads = ()
@@ -110,7 +108,7 @@ class MountViewer:
     def _new_overlay(self):
         w, h = self._size
         label = exaggeration_label(self.exaggerate)
-        draw = _Overlay(w, h, ("fixed",), label, self.observer or "reso", self.omega_o, self.fps)
+        draw = Overlay(w, h, ("fixed",), label, self.observer or "reso", self.omega_o, self.fps)
         if self.observer is None:
             draw.title = "policy: the caller's (gymnasium env)"
         return draw
@@ -204,39 +202,3 @@ class _Handover:
             self._stop = True
             self._cond.notify()
         self._thread.join()
-
-
-def view(observer: str = "reso", omega_o: float | None = None, seconds: float | None = None,
-         exaggerate: float = 1000.0, overrides: dict | None = None, seed: int = 0, fps: int = FPS) -> dict:
-    """Replay the mount experiment's ADR controller with ``observer`` (bandwidth ``omega_o``, None: Table 3's)
-    in a :class:`MountViewer`, in real time, for ``seconds`` of simulated time (None: the scenario's ``T``) or
-    until the window is closed.
-
-    The closed loop is the replay's: :func:`adrc_mj.replay.make_policy` on ``TelescopeMountEnv`` with
-    ``overrides`` (dotted keys, as ``adrc-mj --set``; ``seconds`` sets ``T``) and the encoder noise of
-    ``seed``, as :func:`adrc_mj.simulate` and ``adrc-mj video``. Returns the last step's info (``t``, ``e``,
-    the costs so far, ...) with ``closed``, whether the window was closed before the end, and ``wall_s``, the
-    wall-clock time from the first frame to the last step. Raises ValueError for a bad argument, RuntimeError
-    without a display, :class:`adrc_mj.replay.Diverged` if the loop diverges.
-    """
-    from .envs import TelescopeMountEnv
-    from .replay import Diverged, make_policy
-
-    # the video's checks (seconds: of simulated time; the size, camera and quality: placeholders)
-    _check_args(observer, omega_o, 1.0 if seconds is None else seconds, fps, SIZES[0], CAMERAS[0], exaggerate,
-                "medium", seed)
-    viewer = MountViewer(exaggerate, observer, omega_o, fps)
-    ov = dict(overrides or {}) | ({"T": seconds} if seconds is not None else {})
-    env = TelescopeMountEnv(overrides=ov, render_mode="human", viewer=viewer)
-    try:
-        policy = make_policy(env.scenario, observer, viewer.omega_o, env.torque_limit)
-        obs, info = env.reset(seed=seed)  # the first frame, once the window is open
-        wall0 = time.perf_counter()
-        done = False
-        while not (done or viewer.closed):
-            obs, _, terminated, done, info = env.step(policy(obs))
-            if terminated:
-                raise Diverged(observer, viewer.omega_o, info["t"], env.engine.failure(0))
-        return {**info, "closed": not done, "wall_s": time.perf_counter() - wall0}
-    finally:
-        env.close()

@@ -1,5 +1,5 @@
 """The paper's experiment replayed on the MuJoCo mount: each simulation's :class:`ADRCPolicy` in closed loop on
-:class:`adrc_mj.engine.MountEngine`, N replays in one compiled batch.
+:class:`adrc_mj.mount.engine.MountEngine`, N replays in one compiled batch.
 
 Each control period: the controller reads the encoder, runs eq. (3) from its observer's estimates, the engine holds
 the torque over the physics substeps (LuGre friction through ``qfrc_applied``, disturbance, current loop,
@@ -13,16 +13,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mount import TORQUE_LIMIT
-from .observers import Unstable, parse_name
-from .policy import ADRCPolicy
-from .scenarios import MountScenario, get_scenario, with_overrides
+from adrc_mj.core.observers import Unstable, parse_name
+from adrc_mj.core.overrides import with_overrides
+from adrc_mj.core.validation import check_budget, check_time
+from adrc_mj.mount import engine
+from adrc_mj.mount.layout import DIVERGED, FAILED, S_K, S_STATUS, SIGNALS
+from adrc_mj.mount.model import TORQUE_LIMIT
+from adrc_mj.mount.policy import ADRCPolicy
+from adrc_mj.mount.scenario import MountScenario, mount_scenario
 
 COSTS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
 STATUSES = ("ok", "saturated", "diverged", "unstable", "failed")
 #: least wall time of one simulation-period on the engine (two substeps, all cores of a fast machine): a request
 #: refused at this speed would surely run past the time limit
 SECONDS_PER_PERIOD = 1e-6
+#: replays per compiled batch on a cluster: enough to keep a worker's core busy, few enough to lose on a kill
+MOUNT_BATCH = 64
 
 
 class Diverged(FloatingPointError):
@@ -36,13 +42,15 @@ class Diverged(FloatingPointError):
 @dataclass
 class ReplayResult:
     """One replay: its run, ``status`` (one of :data:`STATUSES`), Table 3's ``costs`` (None unless the run
-    finished: status ok or saturated), ``error`` (why it did not), and with ``record`` the time ``t`` (end of each
-    control period) and the ``signals`` of :data:`adrc_mj.engine.SIGNALS`."""
+    finished: status ok or saturated), ``error`` (why it did not), the control ``periods`` it ran, and with
+    ``record`` the time ``t`` (end of each control period) and the ``signals`` of
+    :data:`adrc_mj.mount.layout.SIGNALS`."""
 
     run: dict
     status: str
     costs: dict | None = None
     error: str | None = None
+    periods: int = 0
     t: np.ndarray | None = field(default=None, repr=False)
     signals: dict | None = field(default=None, repr=False)
 
@@ -50,19 +58,10 @@ class ReplayResult:
 def replay_scenario(scenario="mount", overrides: dict | None = None) -> MountScenario:
     """The mount scenario with ``overrides``, its torque limit made finite (:data:`TORQUE_LIMIT` where the
     scenario has none): the policy's actions are fractions of it."""
-    scn = get_scenario(scenario, overrides)
-    if not isinstance(scn, MountScenario):
-        raise ValueError(f"scenario {scn.name!r} is not a mount scenario")
+    scn = mount_scenario(scenario, overrides)
     if math.isinf(scn.mount.torque_limit):
         scn = with_overrides(scn, {"mount.torque_limit": TORQUE_LIMIT})
     return scn
-
-
-def make_policy(scn: MountScenario, observer: str, omega_o: float, torque_limit: float) -> ADRCPolicy:
-    """The controller of the replay: ``scn``'s gains, friction model and omega_r, at the mount's period."""
-    return ADRCPolicy(observer, omega_o, omega_r=scn.observer.omega_r, Ts=scn.mount.Ts, controller=scn.controller,
-                      friction=(scn.friction_model or scn.mount.friction_az) if scn.model_friction else None,
-                      friction_scale=scn.friction_scale, torque_limit=torque_limit)
 
 
 def noise_seed(seed: int) -> int:
@@ -106,11 +105,9 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
 
     A run whose observer is unstable has status ``unstable``; one that loses the reference, ``diverged``; one that
     MuJoCo reset, ``failed``: their ``costs`` are None. ``progress(n)`` is called with the control periods done.
-    A request beyond the time or memory limits (:mod:`adrc_mj.validation`) is refused before it starts unless
+    A request beyond the time or memory limits (:mod:`adrc_mj.core.validation`) is refused before it starts unless
     ``allow_large``.
     """
-    from . import engine
-
     if isinstance(runs, dict):
         raise ValueError("runs must be a list of dicts, got one dict: wrap it in a list")
     runs = [_check_run(r, k) for k, r in enumerate(runs)]
@@ -119,7 +116,7 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
     for k, run in enumerate(runs):
         scn = replay_scenario(run.get("scenario", scenario), run["overrides"])
         try:
-            policy = make_policy(scn, run["observer"], run["omega_o"], scn.mount.torque_limit)
+            policy = ADRCPolicy.for_scenario(scn, run["observer"], run["omega_o"])
         except Unstable as err:
             results[k] = ReplayResult(run, "unstable", error=str(err))
             continue
@@ -139,11 +136,8 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
 
 
 def _check_size(groups: dict, allow_large: bool) -> None:
-    """Refuse, before anything runs, a request beyond the time or memory limits of :mod:`adrc_mj.validation`
+    """Refuse, before anything runs, a request beyond the time or memory limits of :mod:`adrc_mj.core.validation`
     (``ADRC_MJ_MAX_SECONDS``, ``ADRC_MJ_MAX_MEMORY``), unless ``allow_large``."""
-    from .engine import SIGNALS
-    from .validation import check_budget, check_time
-
     if allow_large:
         return
     periods = sum(len(m) * n for (_, n, _), m in groups.items())
@@ -153,13 +147,30 @@ def _check_size(groups: dict, allow_large: bool) -> None:
 
 
 def _result(eng, i: int, run: dict, t) -> ReplayResult:
-    from .engine import DIVERGED, FAILED, S_STATUS
-
     status = int(eng.S[i, S_STATUS])
+    periods = int(eng.S[i, S_K])
     signals = eng.trace(i) if t is not None else None
     tt = t[: len(signals["q"])] if t is not None else None
     if status in (DIVERGED, FAILED):
-        return ReplayResult(run, "diverged" if status == DIVERGED else "failed", error=eng.failure(i), t=tt,
-                            signals=signals)
+        return ReplayResult(run, "diverged" if status == DIVERGED else "failed", error=eng.failure(i),
+                            periods=periods, t=tt, signals=signals)
     costs = {k: float(v[i]) for k, v in eng.costs().items()}
-    return ReplayResult(run, "saturated" if costs["saturated"] > 0 else "ok", costs, t=tt, signals=signals)
+    return ReplayResult(run, "saturated" if costs["saturated"] > 0 else "ok", costs, periods=periods, t=tt,
+                        signals=signals)
+
+
+def replay_chunks(runs: list[dict], backend: str = "local") -> list:
+    """:func:`replay_many` of ``runs`` under the active backend (inside
+    :func:`adrc_mj.core.backends.parallel_backend`), in order: in this process on every core (``local``), or in
+    batches of :data:`MOUNT_BATCH`, one per task on one thread each (``dask``, ``ray``)."""
+    if backend == "local":
+        return replay_many(runs)
+    chunks = [runs[i:i + MOUNT_BATCH] for i in range(0, len(runs), MOUNT_BATCH)]
+    if backend == "ray":
+        import ray
+        task = ray.remote(num_cpus=1)(replay_many)
+        parts = ray.get([task.remote(c, nthread=1) for c in chunks])
+    else:
+        import joblib
+        parts = joblib.Parallel()(joblib.delayed(replay_many)(c, nthread=1) for c in chunks)
+    return [r for part in parts for r in part]

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from . import metrics
-from .observers import Observer, Unstable
-from .scenarios import LinearScenario
+from adrc_mj.core import metrics
+from adrc_mj.core.observers import Observer, Unstable
+from adrc_mj.study.scenarios import LinearScenario
 
 CHUNK = 256
 OUTPUTS = ("q", "q_d", "e", "y", "tau", "tau_star", "f", "f_ref", "f_hat", "e_hat", "e_dot_hat")
@@ -130,7 +130,7 @@ def check_request(scn: LinearScenario, n_seeds: int, seconds_per_sample: float =
     """Refuse a run out of proportion (a huge T, a tiny dt) before anything is allocated or run: ValueError
     naming T, dt and the estimate (:func:`validation.check_time`, :func:`validation.check_budget`). The costs
     per output sample are lower bounds, so that only the surely too large is refused."""
-    from .validation import check_budget, check_time
+    from adrc_mj.core.validation import check_budget, check_time
 
     n = scn.T / scn.dt * n_seeds
     what = f"T={scn.T:g}, dt={scn.dt:g} with {n_seeds} seed(s) ({n:.3g} output samples)"

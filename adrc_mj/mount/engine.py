@@ -1,7 +1,7 @@
 """The mount's closed loop, compiled once for a batch of N simulations (N = 1 included).
 
-Every front-end runs this engine: :class:`adrc_mj.mount.Mount` (N = 1), the replay and Table 3
-(:func:`adrc_mj.replay.replay_many`), the sweeps, the gymnasium env and its native vector env.
+Every front-end runs this engine: :class:`adrc_mj.mount.plant.Mount` (N = 1), the replay and Table 3
+(:func:`adrc_mj.mount.replay.replay_many`), the sweeps, the gymnasium env and its native vector env.
 
 Each simulation owns an ``MjData``. Per physics substep the engine writes the vectorised LuGre friction and the
 disturbance into ``qfrc_applied`` and the (lagged) motor torque into ``ctrl``, then calls MuJoCo's C ``mj_step``
@@ -13,7 +13,7 @@ time, so a batch gives every simulation bit for bit what it gets alone, on any n
 Threads: ``run`` (whole runs, chunks of :data:`CHUNK` periods) spreads the simulations over ``numba.prange``.
 ``step`` (one period, what the vector env calls) and a batched policy's step are too short for that (a period of 64
 simulations takes about 0.17 ms): they share their work between the caller's thread and the process's worker pool
-(:mod:`adrc_mj.pool`, :data:`POOL`), each thread a contiguous share of the simulations or controllers.
+(:mod:`adrc_mj.mount.pool`, :data:`POOL`), each thread a contiguous share of the simulations or controllers.
 
 Why not ``mujoco.batch``: LuGre must act between the substeps, so a batch driven from Python pays a ``Batch.step``
 call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; calling ``mj_step``
@@ -21,32 +21,31 @@ from the compiled loop costs 0.75-0.9x a bare Python ``mj_step`` loop per simula
 at N = 64 on two threads (``scripts/bench_mount.py`` measures both, beside ``mujoco.batch`` as the floor).
 
 MuJoCo's warnings are errors here: a simulation whose warning counters rise (MuJoCo then resets its state) stops
-with status ``FAILED`` and the warning's text, instead of running on from a reset state. MuJoCo's own warning
-printer (stdout and ``MUJOCO_LOG.TXT`` in the working directory) is replaced by a compiled no-op on import; the
-engine reports every warning through Python's :mod:`warnings` instead.
+with status ``FAILED`` and the warning's text, instead of running on from a reset state (:mod:`adrc_mj.mount.capi`
+keeps MuJoCo's own printer quiet and calls ``mj_step`` from compiled code).
 
-Layout: one row per simulation in a few float64 arrays, with named columns (``P_*`` plant parameters, ``S_*``
-plant state, ``C_*`` controller parameters and state); the per-simulation code reads like the paper's loop.
+The state is one row per simulation in a few float64 arrays with named columns (:mod:`adrc_mj.mount.layout`);
+the per-simulation code reads like the paper's loop.
 """
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import math
 import os
 import warnings
-from pathlib import Path
 
 import mujoco
 import numba
 import numpy as np
-from llvmlite import binding as _llvm
-from numba import types
-from numba.extending import intrinsic
 
-from . import pool
-from .friction import lugre_update
-from .metrics import ARCSEC
+from adrc_mj.core.friction import lugre_update
+from adrc_mj.core.jit import jit
+from adrc_mj.core.metrics import ARCSEC
+from adrc_mj.mount import pool
+from adrc_mj.mount.capi import (A_CTRL, A_DATA, A_MODEL, A_QFRC, A_QPOS, A_QVEL, NA, NWARN, addresses, f64, mj_step,
+                                void, warnings_raised)
+from adrc_mj.mount.layout import *  # noqa: F403 - the loop reads the rows by their column names (P_*, S_*, C_*, I_*)
+from adrc_mj.mount.model import _compiled, apply_axis, model_for, validate_model
 
 __all__ = ["OK", "DIVERGED", "FAILED", "MountEngine", "ControllerRows", "SimulationFailed", "CHUNK", "SIGNALS"]
 
@@ -58,99 +57,18 @@ class SimulationFailed(RuntimeError):
 # machine) one parallel region then takes milliseconds: 6-8 ms against 0.35 ms passive, measured here
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-# ---------------------------------------------------------------------------------------------- MuJoCo's C API
-_LIB_PATH = next(str(p) for p in Path(mujoco.__file__).parent.glob("libmujoco.so*"))
-_llvm.load_library_permanently(_LIB_PATH)
-_mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
-NWARN = int(mujoco.mjtWarning.mjNWARNING)
-
-
-@numba.cfunc(types.void(types.voidptr))
-def _quiet_warning(msg):  # MuJoCo would print and append to ./MUJOCO_LOG.TXT; the engine reads the counters
-    return
-
-
-ctypes.c_void_p.in_dll(ctypes.CDLL(_LIB_PATH), "mju_user_warning").value = _quiet_warning.address
-
-
-@intrinsic
-def _f64(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
-    return types.CPointer(types.float64)(types.uintp), codegen
-
-
-@intrinsic
-def _i32(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int32)))
-    return types.CPointer(types.int32)(types.uintp), codegen
-
-
-@intrinsic
-def _void(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.voidptr))
-    return types.voidptr(types.uintp), codegen
-
-
-# ---------------------------------------------------------------------------------------------- row layouts
-# Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
-# computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and
-# elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation hold, reference, cost window,
-# divergence limit.
-(P_TS, P_H, P_NSUB, P_LIM, P_TAU_I, P_DELAY, P_D_AMP, P_D_W, P_D_PHASE, P_D_LOAD,
- P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
- P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
- P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
- P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(38)
-# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder
-# readings, the period's torques (means over its substeps), the reference at the end of the period, true error,
-# motor and load azimuth, running costs, status, noise read index.
-(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
- S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U, S_N_COST,
- S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(30)
-# Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat; then its state:
-# period count, pending measurement, estimates, h_m_hat, the model's bristle, status.
-(C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS, C_F_ON, C_F_FC, C_F_DF, C_F_IVS, C_F_S0, C_F_S1, C_F_S2,
- C_K, C_Y, C_E_HAT, C_ED_HAT, C_F_HAT, C_H_HAT, C_Z, C_STATUS, NC) = range(22)
-
-#: named columns of the plant state that the fronts read
-STATE = {"t": S_T, "y": S_Y, "y_el": S_Y_EL, "tau_cmd": S_TAU_CMD, "tau_sat": S_TAU_SAT,
-         "tau_applied": S_TAU_APPLIED, "tau_friction": S_TAU_FR, "tau_disturbance": S_TAU_D, "tau_el": S_TAU_EL,
-         "e": S_E, "q": S_Q, "q_load": S_Q_LOAD}
-
-#: statuses of a simulation (``S_STATUS``): still fine, lost the reference (or a non-finite estimate or
-#: command), stopped by a MuJoCo warning (MuJoCo reset its state)
-OK, DIVERGED, FAILED = 0, 1, 2
-
-#: recorded signals (``record=True``), one row per control period
-SIGNALS = ("q", "q_meas", "q_d", "e", "tau", "tau_cmd", "f_hat", "e_dot_hat", "h_m_hat", "tau_friction",
-           "tau_disturbance")
-
-#: :meth:`MountEngine.readout`'s rows: the time, the last period's state, then Table 3's costs (:data:`COSTS`)
-READOUT = ("t", "e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance",
-           "J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
-COSTS = READOUT[7:]
-
 #: control periods per compiled call: the noise refill, Ctrl-C and the warning checks happen between calls
 CHUNK = 1000
 
-# address columns of one simulation (``A``): model, data, qpos, qvel, qfrc_applied, ctrl, warning counters
-_A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_QFRC, _A_CTRL, _A_WARN = range(7)
-# model indices shared by all simulations (``I``): sizes, then qpos/dof/actuator addresses
-_I_NQ, _I_NV, _I_NU, _I_QA_AZ, _I_QA_AZF, _I_QA_EL, _I_DOF_AZ, _I_DOF_AZF, _I_DOF_EL, _I_U_AZ, _I_U_EL = range(11)
-
-_jit = numba.njit(cache=True, nogil=True, fastmath=False)
-_lugre = _jit(lugre_update)
+_lugre = jit(lugre_update)
 
 
-@_jit
+@jit
 def _quantise(q, quantum):
     return math.floor(q / quantum + 0.5) * quantum
 
 
-@_jit
+@jit
 def _measure(P, i, q, noise):
     """Encoder: sub-divisional error, noise, rounding to the quantum."""
     if P[i, P_ENC_SA] != 0.0:
@@ -158,7 +76,7 @@ def _measure(P, i, q, noise):
     return _quantise(q + noise, P[i, P_ENC_Q])
 
 
-@_jit
+@jit
 def _lag_segment(lag, v, dt, tau_i):
     """The current loop ``tau' = (v - tau) / tau_i`` over ``dt`` with ``v`` held, exactly: ``(tau+, integral)``
     (``tau_i = 0``: the torque follows the command at once)."""
@@ -170,41 +88,32 @@ def _lag_segment(lag, v, dt, tau_i):
     return v + (lag - v) * a, v * dt + (lag - v) * tau_i * (1.0 - a)
 
 
-@_jit
+@jit
 def _reference(P, S, i, t):
     a, w = P[i, P_REF_A], P[i, P_REF_W]
     s, c = math.sin(w * t), math.cos(w * t)
     S[i, S_QD], S[i, S_DQD], S[i, S_DDQD] = a * s, a * w * c, -a * w * w * s
 
 
-@_jit
-def _warnings(A, i):
-    w = numba.carray(_i32(A[i, _A_WARN]), (2 * NWARN,))
-    total = 0
-    for j in range(NWARN):
-        total += w[2 * j + 1]
-    return total
-
-
-@_jit
+@jit
 def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     """One control period of simulation ``i``: hold the command over the substeps (LuGre, disturbance, current
     loop, saturation), then read the encoder and update the costs. ``cmd_el`` NaN: the elevation hold acts."""
-    qpos = numba.carray(_f64(A[i, _A_QPOS]), (I[_I_NQ],))
-    qvel = numba.carray(_f64(A[i, _A_QVEL]), (I[_I_NV],))
-    qfrc = numba.carray(_f64(A[i, _A_QFRC]), (I[_I_NV],))
-    ctrl = numba.carray(_f64(A[i, _A_CTRL]), (I[_I_NU],))
-    m, d = _void(A[i, _A_MODEL]), _void(A[i, _A_DATA])
-    da, de = I[_I_DOF_AZ], I[_I_DOF_EL]
+    qpos = numba.carray(f64(A[i, A_QPOS]), (I[I_NQ],))
+    qvel = numba.carray(f64(A[i, A_QVEL]), (I[I_NV],))
+    qfrc = numba.carray(f64(A[i, A_QFRC]), (I[I_NV],))
+    ctrl = numba.carray(f64(A[i, A_CTRL]), (I[I_NU],))
+    m, d = void(A[i, A_MODEL]), void(A[i, A_DATA])
+    da, de = I[I_DOF_AZ], I[I_DOF_EL]
     lim = P[i, P_LIM]
     u = min(max(cmd, -lim), lim)
     if cmd_el == cmd_el:
         tau_el = min(max(cmd_el, -lim), lim)
     elif P[i, P_EL_HOLD] != 0.0:  # sampled PD from the elevation state at the start of the period
-        tau_el = P[i, P_EL_KP] * (P[i, P_EL_QREF] - qpos[I[_I_QA_EL]]) - P[i, P_EL_KD] * qvel[de]
+        tau_el = P[i, P_EL_KP] * (P[i, P_EL_QREF] - qpos[I[I_QA_EL]]) - P[i, P_EL_KD] * qvel[de]
     else:
         tau_el = 0.0
-    ctrl[I[_I_U_EL]] = tau_el
+    ctrl[I[I_U_EL]] = tau_el
     h, tau_i, delay = P[i, P_H], P[i, P_TAU_I], P[i, P_DELAY]
     amp, w, phase, load = P[i, P_D_AMP], P[i, P_D_W], P[i, P_D_PHASE], P[i, P_D_LOAD]
     lag, t, z_az, z_el, u_prev = S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV]
@@ -227,10 +136,10 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
             z_el, _, F = _lugre(z_el, qvel[de], h, P[i, P_FE_FC], P[i, P_FE_DF], P[i, P_FE_IVS], P[i, P_FE_S0],
                                 P[i, P_FE_S1], P[i, P_FE_S2])
             qfrc[de] = -F
-        ctrl[I[_I_U_AZ]] = ta
+        ctrl[I[I_U_AZ]] = ta
         qfrc[da] = dist + fr  # a torque on the fork acts on both hinges of the axis (they share it)
-        qfrc[I[_I_DOF_AZF]] = load * dist
-        _mj_step(m, d)
+        qfrc[I[I_DOF_AZF]] = load * dist
+        mj_step(m, d)
         t += h
         sum_ta += ta
         sum_fr += fr
@@ -239,8 +148,8 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     S[i, S_TAU_CMD], S[i, S_TAU_SAT], S[i, S_TAU_EL] = cmd, u, tau_el
     S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D] = sum_ta / n, sum_fr / n, sum_d / n
 
-    q = qpos[I[_I_QA_AZ]]
-    S[i, S_Q], S[i, S_Q_LOAD] = q, q + qpos[I[_I_QA_AZF]]
+    q = qpos[I[I_QA_AZ]]
+    S[i, S_Q], S[i, S_Q_LOAD] = q, q + qpos[I[I_QA_AZF]]
     noise_k = 0.0
     if P[i, P_ENC_NOISE] != 0.0:  # the Python side keeps the samples of the coming periods ready
         j = int(S[i, S_NOISE_I])
@@ -250,7 +159,7 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     if P[i, P_ENC_DELAY] != 0.0:
         y, S[i, S_Y_PREV] = S[i, S_Y_PREV], y
     S[i, S_Y] = y
-    S[i, S_Y_EL] = _quantise(qpos[I[_I_QA_EL]], P[i, P_ENC_Q])
+    S[i, S_Y_EL] = _quantise(qpos[I[I_QA_EL]], P[i, P_ENC_Q])
 
     k = S[i, S_K] + 1.0
     S[i, S_K] = k
@@ -264,14 +173,14 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
         S[i, S_N_COST] += 1.0
     if u != cmd:
         S[i, S_N_SAT] += 1.0
-    failed = _warnings(A, i)
+    failed = warnings_raised(A, i)
     if failed:
         S[i, S_STATUS], S[i, S_FAIL_T], S[i, S_FAIL_INFO] = FAILED, tk, failed
     elif not abs(e) <= P[i, P_E_LIMIT]:
         S[i, S_STATUS], S[i, S_FAIL_T], S[i, S_FAIL_INFO] = DIVERGED, tk, e
 
 
-@_jit
+@jit
 def _ctrl_torque(C, i, q_meas, q_d, dq_d):
     """Eq. (3) for the period that starts at ``t = k Ts``, from the encoder reading (predictive estimator)."""
     t = C[i, C_K] * C[i, C_TS]
@@ -289,7 +198,7 @@ def _ctrl_torque(C, i, q_meas, q_d, dq_d):
     return min(max(tau, -C[i, C_TAU_MAX]), C[i, C_TAU_MAX])
 
 
-@_jit
+@jit
 def _ctrl_update(C, X, OM, W, i, tau_applied):
     """Feed the observer the period's measurement and the torque actually applied: ``x+ = Ad x + Bd [y, u]``,
     and the next estimates ``C x+``, in one product with ``OM = [[Ad, Bd], [C Ad, C Bd]]``."""
@@ -308,7 +217,7 @@ def _ctrl_update(C, X, OM, W, i, tau_applied):
     C[i, C_K] += 1.0
 
 
-@_jit
+@jit
 def _record(R, S, i, k, tau_cmd, f_hat, ed_hat, h_hat):
     if R.shape[2] > k:
         R[i, 0, k] = S[i, S_Q]
@@ -318,7 +227,7 @@ def _record(R, S, i, k, tau_cmd, f_hat, ed_hat, h_hat):
         R[i, 9, k], R[i, 10, k] = S[i, S_TAU_FR], S[i, S_TAU_D]
 
 
-@_jit
+@jit
 def _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end):
     """Simulation ``i`` under its own ADR controller until period ``k_end`` or until it stops."""
     while S[i, S_K] < k_end and S[i, S_STATUS] == OK:
@@ -341,13 +250,13 @@ def _closed_loop_par(P, S, A, I, noise, C, X, OM, W, R, k_end):
         _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
 
 
-@_jit
+@jit
 def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
     for i in range(P.shape[0]):
         _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
 
 
-# Jobs for the worker pool (:mod:`adrc_mj.pool`): the caller writes the addresses of its arrays (all C-contiguous)
+# Jobs for the worker pool (:mod:`adrc_mj.mount.pool`): the caller writes the addresses of its arrays (all C-contiguous)
 # into the pool's job table, and every thread rebuilds them from there. A period of the plant, or a step of the
 # batched policy; the slots of the table after its kind, item count and chunk size:
 _PLANT, _POLICY = 0, 1
@@ -358,14 +267,14 @@ _PLANT, _POLICY = 0, 1
 _POLICY_CHUNK = 8
 
 
-@_jit
+@jit
 def _plant_items(P, S, A, I, noise, cmd, cmd_el, active, lo, hi):
     for i in range(lo, hi):
         if active[i]:
             _plant_period(P, S, A, I, noise, i, cmd[i], cmd_el[i])
 
 
-@_jit
+@jit
 def _policy_items(C, X, OM, W, obs, known, limits, out, lo, hi):
     for i in range(lo, hi):
         if known[i]:
@@ -375,17 +284,17 @@ def _policy_items(C, X, OM, W, obs, known, limits, out, lo, hi):
         out[i] = _ctrl_torque(C, i, obs[i, 0], obs[i, 1], obs[i, 2]) / limits[i]
 
 
-@_jit
+@jit
 def _f64s(job, slot, shape):
-    return numba.carray(_void(job[slot]), shape, np.float64)
+    return numba.carray(void(job[slot]), shape, np.float64)
 
 
-@_jit
+@jit
 def _bools(job, slot, n):
-    return numba.carray(_void(job[slot]), (n,), np.bool_)
+    return numba.carray(void(job[slot]), (n,), np.bool_)
 
 
-@_jit
+@jit
 def _work(ctl, job, t):
     """Thread t (the caller 0, the workers 1, 2, ...): take chunks of the open job until none is left, then count
     them done, at once (the job cannot end before, so all the takes are of one job)."""
@@ -400,8 +309,8 @@ def _work(ctl, job, t):
         lo, hi = c * size, min(n, (c + 1) * size)
         if job[0] == _PLANT:
             _plant_items(_f64s(job, _J_P, (n, NP)), _f64s(job, _J_S, (n, NS)),
-                         numba.carray(_void(job[_J_A]), (n, 7), np.uintp),
-                         numba.carray(_void(job[_J_I]), (11,), np.int64),
+                         numba.carray(void(job[_J_A]), (n, NA), np.uintp),
+                         numba.carray(void(job[_J_I]), (NI,), np.int64),
                          _f64s(job, _J_NOISE, (n, job[_J_NOISE_COLS])), _f64s(job, _J_CMD, (n,)),
                          _f64s(job, _J_CMD_EL, (n,)), _bools(job, _J_ACTIVE, n), lo, hi)
         else:
@@ -411,7 +320,7 @@ def _work(ctl, job, t):
                           _bools(job, _J_KNOWN, n), _f64s(job, _J_LIMITS, (n,)), _f64s(job, _J_OUT, (n,)), lo, hi)
 
 
-@_jit
+@jit
 def _serve(ctl, job, t):
     """Worker t: take part in every job that a caller opens, until the stop word."""
     seen, idle = -1, 0
@@ -427,11 +336,11 @@ def _serve(ctl, job, t):
             pool.usleep(pool.NAP_US)
 
 
-#: the process's workers (:mod:`adrc_mj.pool`), shared by every engine and batched policy
+#: the process's workers (:mod:`adrc_mj.mount.pool`), shared by every engine and batched policy
 POOL = pool.Pool(_serve)
 
 
-@_jit
+@jit
 def _open(ctl, job, kind, n, workers, min_items):
     """Win the pool for a job of ``n`` items in chunks of at least ``min_items``, and write the table's head: the
     number of chunks, or 0 where the caller does the job alone (no worker, too few items, or the pool busy with
@@ -444,14 +353,14 @@ def _open(ctl, job, kind, n, workers, min_items):
     return -(-n // size)
 
 
-@_jit
+@jit
 def _share(ctl, job, chunks, workers):
     pool.open_job(ctl, chunks, workers + 1)
     _work(ctl, job, 0)
     pool.close_job(ctl, chunks)
 
 
-@_jit
+@jit
 def _plant(ctl, job, workers, P, S, A, I, noise, active, cmd, cmd_el, mask):
     """One period of the running simulations in ``mask``, on the pool when it has workers and is free. Returns
     -1 - i if simulation i needs encoder noise first (nothing stepped), else how many simulations failed (MuJoCo
@@ -476,7 +385,7 @@ def _plant(ctl, job, workers, P, S, A, I, noise, active, cmd, cmd_el, mask):
     return failed
 
 
-@_jit
+@jit
 def _policy(ctl, job, workers, C, X, OM, W, obs, known, limits, out):
     """The batched ADRCPolicy: feed each observer the applied torque of the last period, then eq. (3), as a
     fraction of each controller's torque limit. Returns -1; or i if observation i is not finite (then nothing is
@@ -500,7 +409,7 @@ def _policy(ctl, job, workers, C, X, OM, W, obs, known, limits, out):
     return -1
 
 
-@_jit
+@jit
 def _readout(S, Ts, out):
     for i in range(S.shape[0]):
         span = max(S[i, S_N_COST], 1.0) * Ts
@@ -517,99 +426,37 @@ def _parallel(n: int) -> bool:
     return n >= 2 and numba.get_num_threads() > 1
 
 
-def _lugre_row(p) -> list[float]:
-    if p is None:
-        return [0.0] * 7
-    return [1.0, p.Fc, p.Fs - p.Fc, 1.0 / p.vs, p.s0, p.s1, p.s2]
-
-
-def plant_row(scn, h: float) -> np.ndarray:
-    """The ``P_*`` row of one :class:`~adrc_mj.scenarios.MountScenario` for a model whose timestep is ``h``."""
-    mp = scn.mount
-    ratio = mp.Ts / h
-    n = int(round(ratio))
-    if not (n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)):
-        raise ValueError(f"control period Ts={mp.Ts!r} s must be a positive integer multiple of the model timestep "
-                         f"{h!r} s (Ts/timestep = {ratio!r})")
-    dist, enc, hold = mp.disturbance, mp.encoder, mp.el_hold
-    row = [mp.Ts, h, n, mp.torque_limit, mp.tau_i, mp.delay, dist.amplitude if dist.enabled else 0.0, dist.omega,
-           dist.phase, dist.load_share, *_lugre_row(mp.friction_az), *_lugre_row(mp.friction_el),
-           enc.quantum, enc.subdiv_amplitude, 2.0 * math.pi / enc.subdiv_period, enc.noise_std, float(enc.delay),
-           float(hold.enabled), hold.kp, hold.kd, hold.q_ref,
-           scn.reference.amplitude, scn.reference.omega, scn.t_from, scn.divergence_limit]
-    return np.array(row, dtype=np.float64)
-
-
-class ControllerRows:
-    """The ``C_*`` rows, observer states and padded observer matrices of a batch of ADR controllers.
-
-    ``oms[i] = [[Ad, Bd], [C Ad, C Bd]]`` of controller i; ``OM`` holds them padded with zeros to the largest
-    observer of the batch: a padded state stays zero, so observers of different sizes share one array."""
-
-    def __init__(self, rows, oms: list[np.ndarray]):
-        self.oms = list(oms)
-        n, m = len(self.oms), max(om.shape[1] - 2 for om in self.oms)
-        self.C = np.array(rows, dtype=np.float64).reshape(n, NC)
-        self.OM = np.zeros((n, m + 3, m + 2))
-        for i, om in enumerate(self.oms):
-            mi = om.shape[1] - 2  # rows: state, then the 3 estimates; columns: state, then y and u
-            for rows_to, rows_from in ((slice(0, mi), slice(0, mi)), (slice(m, m + 3), slice(mi, mi + 3))):
-                self.OM[i, rows_to, :mi] = om[rows_from, :mi]
-                self.OM[i, rows_to, m:] = om[rows_from, mi:]
-        self.X = np.zeros((n, m))
-        self.W = np.zeros((n, m + 3))  # each simulation's scratch for x+ and the estimates
-        self._initial = self.C.copy()
-
-    @staticmethod
-    def row(controller, Ts: float, friction) -> np.ndarray:
-        """One controller's row: eq. (3)'s gains, its switch-on and torque limit, the sample period and the LuGre
-        model of ``h_m_hat`` (None: ``h_m_hat = 0``)."""
-        row = np.zeros(NC)
-        row[[C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS]] = (controller.kp, controller.kd, controller.J_hat,
-                                                               controller.t_on, controller.tau_max, Ts)
-        row[C_F_ON:C_F_S2 + 1] = _lugre_row(friction)
-        return row
-
-    @staticmethod
-    def concat(parts: list["ControllerRows"]) -> "ControllerRows":
-        """One batch from several (each at its initial state)."""
-        return ControllerRows(np.vstack([p._initial for p in parts]), [om for p in parts for om in p.oms])
-
-    def reset(self, ids=None) -> None:
-        ids = slice(None) if ids is None else ids
-        self.C[ids] = self._initial[ids]
-        self.X[ids] = 0.0
-
-
 class MountEngine:
     """N mount simulations, stepped a control period at a time or run in closed loop with a batch of ADR
     controllers.
 
     Parameters
     ----------
-    scenarios : sequence of :class:`~adrc_mj.scenarios.MountScenario`, one per simulation; their ``mount.Ts``
-        must be equal.
-    model : the ``MjModel`` every simulation runs, or one per simulation (default: ``models/scene.xml`` with each
-        scenario's ``mount.axis``).
+    scenarios : sequence of :class:`~adrc_mj.mount.scenario.MountScenario`, one per simulation; their
+        ``mount.Ts`` must be equal.
+    model : the caller's ``MjModel`` for every simulation, or one per simulation, into which each scenario's
+        ``mount.axis`` is written (default: ``models/scene.xml`` with each scenario's ``mount.axis``, a model of
+        this engine's own for each axis).
     datas : existing ``MjData`` to step (one per simulation; the gymnasium env passes its own), else made here.
     record : number of control periods to keep full traces for (0: costs only).
     stop_on_divergence : stop a simulation once its true error passes the scenario's divergence limit.
     """
 
     def __init__(self, scenarios, model=None, datas=None, record: int = 0, stop_on_divergence: bool = True):
-        from .mount import apply_axis, load_model, model_for, validate_model
-
         self.scenarios = list(scenarios)
         n = len(self.scenarios)
         if n == 0:
             raise ValueError("a MountEngine needs at least one scenario")
-        if model is None:
-            models = [model_for(s.mount) for s in self.scenarios]
+        if model is None:  # a model of this engine's own per axis, shared by its simulations (they only read it)
+            own = {}
+            for s in self.scenarios:
+                if s.mount.axis not in own:
+                    own[s.mount.axis] = model_for(s.mount)
+            models = [own[s.mount.axis] for s in self.scenarios]
         else:
             models = list(model) if isinstance(model, (list, tuple)) else [model] * n
             for m, s in zip(models, self.scenarios):  # a model of the caller's (the env's own): written in place
-                if s.mount.axis is not None:
-                    apply_axis(m, s.mount.axis, load_model())
+                apply_axis(m, s.mount.axis, _compiled())
         if len(models) != n:
             raise ValueError(f"{len(models)} models for {n} simulations: give one model or one per simulation")
         for m in {id(m): m for m in models}.values():
@@ -640,9 +487,7 @@ class MountEngine:
         self.qa, self.dof = qa, dof
         self.I = np.array([m0.nq, m0.nv, m0.nu, qa["az_motor"], qa["az_flex"], qa["el_motor"], dof["az_motor"],
                            dof["az_flex"], dof["el_motor"], uid("az"), uid("el")], dtype=np.int64)
-        self.A = np.array([[m._address, d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
-                            d.qfrc_applied.ctypes.data, d.ctrl.ctypes.data, d.warning.lastinfo.ctypes.data]
-                           for m, d in zip(self.models, self.datas)], dtype=np.uintp)
+        self.A = np.array([addresses(m, d) for m, d in zip(self.models, self.datas)], dtype=np.uintp)
         self._noise_std = self.P[:, P_ENC_NOISE]
         self._noise_buf = CHUNK + 2  # a chunk of periods and the reading at reset fit between two refills
         self.noise = np.zeros((n, self._noise_buf))
@@ -794,11 +639,6 @@ class MountEngine:
         """The recorded signals of simulation ``i``, one value per control period it ran."""
         k = int(self.S[i, S_K])
         return {name: self.R[i, j, :k].copy() for j, name in enumerate(SIGNALS)}
-
-
-def observation_columns(both_axes: bool = False) -> list[int]:
-    """The columns of the plant state that make an env's observation."""
-    return [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])
 
 
 def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray, limits: np.ndarray,

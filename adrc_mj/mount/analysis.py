@@ -13,9 +13,9 @@ import mujoco
 import numpy as np
 from scipy.linalg import expm
 
-from .mount import Mount
-from .observers import make_observer
-from .scenarios import MountScenario, get_scenario
+from adrc_mj.core.observers import make_observer
+from adrc_mj.mount.plant import Mount
+from adrc_mj.mount.scenario import MountScenario, mount_scenario
 
 
 def lugre_small_signal(fr, v0: float) -> tuple[float, float, float, float]:
@@ -48,7 +48,9 @@ def axis_model(mount: Mount, regime: str = "sliding", stiffness_scale: float = 1
     joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ("az_motor", "az_flex")]
     dofs = [int(m.jnt_dofadr[j]) for j in joints]
     M = M_full[np.ix_(dofs, dofs)]
-    fr = mount.params.friction_az
+    fr = mount.params.friction_az.params()
+    if fr is None:
+        raise ValueError("axis_model linearises the mount's LuGre friction, and mount.friction_az is disabled")
     k_b, c_b = {"sticking": (fr.s0, fr.s1 + fr.s2), "sliding": (0.0, fr.s2), "tracking": (0.0, 0.0)}[regime]
     K = np.diag([k_b, stiffness_scale * m.jnt_stiffness[joints[1]]])
     C = np.diag([c_b, m.dof_damping[dofs[1]]])
@@ -69,7 +71,7 @@ def axis_model(mount: Mount, regime: str = "sliding", stiffness_scale: float = 1
 def loop_eigenvalues(observer: str, omega_o: float, scenario="mount", regime: str = "sliding",
                      mount: Mount | None = None, stiffness_scale: float = 1.0) -> np.ndarray:
     """Eigenvalues of the sampled closed loop (plant ZOH + predictive observer + eq. 3) for one observer."""
-    scn: MountScenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    scn: MountScenario = mount_scenario(scenario)
     mount = mount if mount is not None else Mount(scn.mount)
     A, B = axis_model(mount, regime, stiffness_scale, v0=scn.reference.amplitude * scn.reference.omega)
     n_p = A.shape[0]

@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .validation import check
+from adrc_mj.core.validation import check
 
 __all__ = ["LuGreParams", "LuGre", "lugre_update", "stribeck", "steady_state"]
 
@@ -39,7 +39,7 @@ __all__ = ["LuGreParams", "LuGre", "lugre_update", "stribeck", "steady_state"]
 def lugre_update(z, v, h, Fc, dF, inv_vs, s0, s1, s2):
     """One exact (zero-order-hold) bristle step at held velocity ``v``: returns ``(z+, z'+, F)``.
 
-    Plain floats and :mod:`math` only, so that :mod:`adrc_mj.engine` compiles this very function into the mount's
+    Plain floats and :mod:`math` only, so that :mod:`adrc_mj.mount.engine` compiles this very function into the mount's
     loop: the interpreted :class:`LuGre` and the compiled engine cannot drift apart.
     """
     if v == 0.0:

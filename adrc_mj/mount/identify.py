@@ -1,4 +1,4 @@
-"""Identify the mount's unknowns (:data:`adrc_mj.scenarios.UNKNOWNS`) from the paper's experiment.
+"""Identify the mount's unknowns (:data:`UNKNOWNS`) from the paper's experiment.
 
 The data are Table 3 (J_e and J_u of each observer at the authors' omega_o) and two qualitative findings about
 AM RESO: at omega_o = 450 it works, with a closed-loop peak of the error spectrum near 75 rad/s, and for some
@@ -26,14 +26,125 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .observers import OBSERVERS
-from .paper import paper_row
-from .replay import replay_many
-from .scenarios import SCENARIOS, UNKNOWNS, MountUnknowns
+from adrc_mj.core.metrics import amplitude_spectrum
+from adrc_mj.core.observers import OBSERVERS, parse_name
+from adrc_mj.core.overrides import with_overrides
+from adrc_mj.core.paper import paper_row
+from adrc_mj.core.validation import check_number
+from adrc_mj.mount.replay import replay_chunks, replay_many
+from adrc_mj.mount.scenario import ESTIMATED, MountScenario
+
+@dataclass(frozen=True)
+class Unknown:
+    """One parameter of the experiment that the paper does not give: its nominal value, physical bounds, the
+    prior's width (in the fitted coordinate: log for ``log=True``, else the value itself) and why."""
+
+    nominal: float
+    low: float
+    high: float
+    prior: float
+    log: bool
+    reason: str
+
+
+#: Every parameter of the experiment's replay that the paper does not give (issue 10), with its bounds and prior.
+UNKNOWNS = {
+    "J": Unknown(30.0, 27.0, 33.0, 0.05, True,
+                 "total vertical inertia (kg m^2): the authors identified J_hat = 30; an identification of a large "
+                 "mount is good to about 10 %"),
+    "load_share": Unknown(0.2, 0.16, 0.6, 0.5, True,
+                          "share of the inertia past the compliance (fork and tube): at least the fork's own parts "
+                          "(4.03 kg m^2, 0.15 of the least J); a direct-drive rotor and turntable usually carry "
+                          "most of a fork mount's azimuth inertia"),
+    "mode": Unknown(75.0, 40.0, 150.0, 0.5, True,
+                    "free (two-mass) mode of the vertical axis (rad/s): 6-24 Hz brackets 0.5 m class fork mounts; "
+                    "the paper's 75 rad/s is a closed-loop error peak, not this mode"),
+    "zeta": Unknown(0.03, 0.005, 0.2, 1.0, True,
+                    "damping ratio of that mode: 0.5-5 % is usual for bolted steel structures, up to 20 % with "
+                    "bearing and cable damping"),
+    "dist_amplitude": Unknown(0.2, 0.02, 2.0, 1.0, True,
+                              "amplitude of the 46.9 rad/s disturbance (N m): its source is unknown; 1-100 % of "
+                              "the Coulomb friction torque"),
+    "dist_load_share": Unknown(0.0, 0.0, 1.0, 0.5, False,
+                               "share of the disturbance that acts on the load (past the compliance) rather than "
+                               "on the motor: 0 for motor torque ripple, 1 for wind or tube-mounted machinery"),
+    "noise_std": Unknown(0.0, 0.0, 5e-8, 2.5e-8, False,
+                         "encoder noise (rad RMS): the paper found the experiment consistent with noise-free "
+                         "simulation; a 32-bit encoder's quantum is 1.5e-9 rad, interpolation noise rarely tops "
+                         "5e-8"),
+    "delay": Unknown(0.0, 0.0, 1.0, 0.5, False,
+                     "computation delay as a fraction of the 1 ms sample: 0 for a command applied at once, 1 for a "
+                     "full sample of computation and communication"),
+    "tau_i": Unknown(0.0, 0.0, 1e-3, 5e-4, False,
+                     "current-loop time constant (s): the paper calls the current loop much faster than the "
+                     "mechanics and neglects it; a PI current loop of a large torque motor closes within 1 ms"),
+    "friction_level": Unknown(1.0, 0.7, 1.4, 0.15, True,
+                              "the mount's Coulomb, static and bristle friction relative to the controller's LuGre "
+                              "model: a model identified on another day is good to about 20 %"),
+    "friction_viscous": Unknown(1.0, 0.3, 3.0, 0.5, True,
+                                "the mount's viscous friction relative to the model's s2: at 3.6e-4 rad/s it is "
+                                "hard to identify, so a factor of 3 either way"),
+    "kp": Unknown(4.0, 1.0, 400.0, 1.5, True,
+                  "the experiment's kp (unpublished): error poles from 1 to 20 rad/s, below the 46.9 rad/s "
+                  "disturbance and the observers; nominal the paper's simulation value"),
+    "kd": Unknown(4.0, 1.0, 40.0, 1.0, True,
+                  "the experiment's kd (unpublished), same reasoning; nominal the paper's simulation value"),
+}
+
+
+#: the scenario key of each unknown (``delay`` is a fraction of the 1 ms control period)
+KEYS = {"J": "mount.axis.J", "load_share": "mount.axis.load_share", "mode": "mount.axis.mode",
+        "zeta": "mount.axis.zeta", "dist_amplitude": "mount.disturbance.amplitude",
+        "dist_load_share": "mount.disturbance.load_share", "noise_std": "mount.encoder.noise_std",
+        "delay": "mount.delay", "tau_i": "mount.tau_i", "friction_level": "mount.friction_az.level",
+        "friction_viscous": "mount.friction_az.viscous", "kp": "controller.kp", "kd": "controller.kd"}
+
+
+@dataclass(frozen=True)
+class MountUnknowns:
+    """Values of :data:`UNKNOWNS` (defaults: the nominal values); :meth:`scenario` writes them into the
+    hand-estimated mount. The controller keeps the nominal LuGre model; the mount's friction is that model
+    scaled by ``friction_level`` and ``friction_viscous``."""
+
+    J: float = UNKNOWNS["J"].nominal
+    load_share: float = UNKNOWNS["load_share"].nominal
+    mode: float = UNKNOWNS["mode"].nominal
+    zeta: float = UNKNOWNS["zeta"].nominal
+    dist_amplitude: float = UNKNOWNS["dist_amplitude"].nominal
+    dist_load_share: float = UNKNOWNS["dist_load_share"].nominal
+    noise_std: float = UNKNOWNS["noise_std"].nominal
+    delay: float = UNKNOWNS["delay"].nominal
+    tau_i: float = UNKNOWNS["tau_i"].nominal
+    friction_level: float = UNKNOWNS["friction_level"].nominal
+    friction_viscous: float = UNKNOWNS["friction_viscous"].nominal
+    kp: float = UNKNOWNS["kp"].nominal
+    kd: float = UNKNOWNS["kd"].nominal
+
+    def __post_init__(self):
+        for name in UNKNOWNS:
+            check_number(f"unknown {name}", getattr(self, name))
+
+    def overrides(self) -> dict:
+        """The scenario's dotted keys for these values (the mount's physics is checked where they are set)."""
+        return {KEYS[name]: getattr(self, name) * (1e-3 if name == "delay" else 1.0) for name in UNKNOWNS}
+
+    def scenario(self, base: MountScenario | None = None) -> MountScenario:
+        """``base`` (default: the hand-estimated mount) with these values."""
+        return with_overrides(base or ESTIMATED, self.overrides())
+
+    def vector(self) -> np.ndarray:
+        """The values in the fitted coordinates (log where :data:`UNKNOWNS` says so), in :data:`UNKNOWNS` order."""
+        return np.array([math.log(getattr(self, n)) if u.log else getattr(self, n) for n, u in UNKNOWNS.items()])
+
+    @classmethod
+    def from_vector(cls, x) -> MountUnknowns:
+        return cls(**{n: float(math.exp(v) if u.log else v) for (n, u), v in zip(UNKNOWNS.items(), x)})
+
 
 SIGMA = 0.1
 FAIL = 10.0
@@ -50,8 +161,6 @@ def paper_targets(observers=OBSERVERS) -> dict:
 
 
 def _peak(t, e, t_from) -> float:
-    from .metrics import amplitude_spectrum
-
     k = t >= t_from
     w, amp = amplitude_spectrum(t[k], e[k])
     band = (w >= PEAK_SEARCH[0]) & (w <= PEAK_SEARCH[1])
@@ -65,8 +174,6 @@ class Problem:
     def __init__(self, fit=OBSERVERS, free=None, fixed: dict | None = None, targets: dict | None = None,
                  T: float = FIT_T, qualitative: bool = True, use_prior: bool = True, log=None, nthread=None,
                  backend: str = "local"):
-        from .observers import parse_name
-
         self.fit = list(fit)
         for o in self.fit:
             parse_name(o)
@@ -184,7 +291,6 @@ class Problem:
     def _replay(self, runs: list[dict]) -> list:
         if self.backend == "local":
             return replay_many(runs, nthread=self.nthread)
-        from .sweep import replay_chunks
         return replay_chunks(runs, self.backend)
 
     def _row(self, x, results) -> dict:
@@ -301,7 +407,7 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
     best = result["best"]
     u = problem.unknowns(best["x"])
     margin = 0.5 * float(chi2.ppf(0.68, len(problem.free))) if margin is None else margin
-    T = SCENARIOS["mount-estimated"].T
+    T = ESTIMATED.T
     targets = paper_targets()
     runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": u.scenario(), "overrides": {"T": T},
              "record": o == "am-reso"} for o in OBSERVERS]
@@ -314,7 +420,7 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
                        J_e_error=res.costs["J_e"] / targets[o]["J_e"] - 1,
                        J_u_error=res.costs["J_u"] / targets[o]["J_u"] - 1)
             if o == "am-reso" and res.status == "ok":
-                row["spectrum_peak"] = _peak(res.t, res.signals["e"], SCENARIOS["mount-estimated"].t_from)
+                row["spectrum_peak"] = _peak(res.t, res.signals["e"], ESTIMATED.t_from)
         table[o] = row
     near = [r for r in problem.visited.values() if r["loss"] <= best["loss"] + margin]
     costs = [dict(r["costs"]) for r in near]
@@ -336,7 +442,8 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
     params = {n: [min(getattr(problem.unknowns(r["x"]), n) for r in near),
                   max(getattr(problem.unknowns(r["x"]), n) for r in near)] for n in problem.free}
     stable = [c.get("am-reso", {}).get("status") == "ok" for c in costs]
-    return {"unknowns": {n: getattr(u, n) for n in UNKNOWNS}, "free": problem.free, "fit": problem.fit,
+    return {"unknowns": {n: getattr(u, n) for n in UNKNOWNS}, "overrides": u.overrides(), "free": problem.free,
+            "fit": problem.fit,
             "loss": best["loss"], "residuals": dict(zip(_residual_names(problem), best["residuals"])),
             "table3": table, "optimiser": {k: v for k, v in result.items() if k != "best"},
             "uncertainty": {"margin": margin, "members": len(near), "parameters": params, "table3_fit_T": ranges,

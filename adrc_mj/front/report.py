@@ -6,18 +6,16 @@ Nothing on it comes from the network: the images and the video are base64 ``data
 be mailed or archived as it is. The default 10 s video (640x480, H.264) is about 0.5 MB, the page about 3 MB;
 ``quick`` renders 2 s of video.
 
-Each part is made by the command that makes it alone, so the page shows what they print: the tables are
-``adrc-mj table N``'s own text (:func:`adrc_mj.cli.cmd_table`) laid out as columns, the figures ``adrc-mj plot``'s
-and :func:`adrc_mj.plots.bode_figure`'s, the video :func:`adrc_mj.video.render_video`'s.
+Each part is made by the library function that makes it for the command line, so the page shows what the
+commands print: the tables are :mod:`adrc_mj.tables`' rows and cells (``adrc-mj table N``'s), each cost cell laid
+out as three columns, the figures :func:`adrc_mj.front.plots.paper_figure`'s and
+:func:`adrc_mj.front.plots.bode_figure`'s, the video :func:`adrc_mj.front.video.render_video`'s.
 """
 from __future__ import annotations
 
-import argparse
 import base64
-import contextlib
 import datetime
 import html
-import io
 import json
 import os
 import platform
@@ -29,6 +27,8 @@ import time
 from importlib.metadata import version
 from pathlib import Path
 
+from adrc_mj.core.files import atomic_path, check_writable
+
 VIDEO_SECONDS = 10.0
 QUICK_VIDEO_SECONDS = 2.0
 FIGURES = (  # (the plot command's scenario, caption)
@@ -38,8 +38,6 @@ FIGURES = (  # (the plot command's scenario, caption)
 )
 BODE = ("sim-noisy", "mount")
 
-_COST_CELL = re.compile(r"(.+?) / (\S+)(?: \((.+)\))?")  # Tables 1-2: "ours [± std] / paper (difference[, sd])"
-_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
 CSS = """
 body { font: 14px/1.45 system-ui, sans-serif; max-width: 1150px; margin: 1.5em auto; padding: 0 1em; color: #222; }
@@ -90,55 +88,22 @@ def _table(header, rows, caption="", table_id=None):
     return f"<table{ident}>\n{caption}<tr>{cells('th', header)}</tr>\n{body}</table>\n"
 
 
-def _difference(ours, paper):
-    """Relative difference of two printed values, ours counted by its first number (``2.537 (0.523")``); none
-    where ours is missing (``-``, an unstable run)."""
-    first = _NUMBER.match(ours)
-    return f"{100 * (float(first[0]) / float(paper) - 1):+.1f}%" if first else ""
-
-
-def _columns(header, rows):
-    """A table as ``adrc-mj table`` prints it, laid out as the page shows it: a cell ``ours / paper
-    (difference)`` (Tables 1-2) as three columns; after a column ``paper X`` that follows ours (Table 3, which
-    prints no difference), the relative difference."""
-    columns = []
-    for i, name in enumerate(header):
-        cells = [row[i] for row in rows]
-        parts = [_COST_CELL.fullmatch(c) for c in cells]
-        if all(parts):
-            columns += [[name, *(p[1] for p in parts)], [f"paper {name}", *(p[2] for p in parts)],
-                        [f"{name} diff", *(p[3] or "" for p in parts)]]
-        elif name.startswith("paper "):
-            ours = columns[-1][1:]
-            columns += [[name, *cells], [f"{name.split()[1]} diff", *map(_difference, ours, cells)]]
-        else:
-            columns.append([name, *cells])
-    header, *rows = [list(row) for row in zip(*columns)]
-    return header, rows
-
-
-def _quiet(func, **kwargs):
-    """What the CLI command ``func`` prints for these arguments (its stdout, captured)."""
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        func(argparse.Namespace(**kwargs))
-    return out.getvalue()
-
-
 def _paper_table(number):
-    """Table ``number`` as ``adrc-mj table N`` prints it: its title the caption, its closing lines notes below."""
-    from .cli import cmd_table
-    text = _quiet(cmd_table, number=number, tune=False, expected=False, model=None, set=None, seeds=None,
-                  json=False)
-    blocks = _blocks(text)
-    (_, header, rows), = [b for b in blocks if b[0] == "table"]
-    caption, *notes = [b[1] for b in blocks if b[0] == "p"]
-    # the page splits the CLI's "ours / paper (difference)" cells into columns
-    caption = caption.split("; each cell:")[0] + "; diff: the relative difference"
-    if number == 3:
-        caption += " of the printed values"
-    return _table(*_columns(header, rows), _inline(caption), f"table-{number}") + "".join(
-        f'<p class="note">{_inline(n)}</p>\n' for n in notes)
+    """Table ``number`` as ``adrc-mj table N`` shows it: its title the caption, each cost cell as three columns
+    (ours, the paper's, the difference), its closing lines as notes below."""
+    from adrc_mj import tables
+
+    req = tables.request(number)
+    done = list(tables.rows(req))
+    header = []
+    for name, cell in zip(tables.header(req), tables.cells(req, done[0])):
+        header += [name, f"paper {name}", f"{name} diff"] if isinstance(cell, tuple) else [name]
+    rows = [[part for cell in tables.cells(req, row) for part in (cell if isinstance(cell, tuple) else (cell,))]
+            for row in done]
+    title, *notes = tables.title(req)
+    caption = title.split("; each cell:")[0] + "; diff: the relative difference"
+    return _table(header, rows, _inline(caption), f"table-{number}") + "".join(
+        f'<p class="note">{_inline(n)}</p>\n' for n in notes + tables.closing(req, done))
 
 
 def _data_uri(path, mime):
@@ -163,8 +128,8 @@ def _video(info, command):
 def _parameters():
     """The unknowns with their bounds, identified values, plausible ranges and reasons, then the hand-estimated
     mount's parameters and sources as ``models/README.md`` tabulates them."""
-    from .mount import model_path
-    from .scenarios import UNKNOWNS
+    from adrc_mj.mount.identify import UNKNOWNS
+    from adrc_mj.mount.model import model_path
     fit = json.loads(model_path("identified.json").read_text())
     spread = fit["uncertainty"]
     header = ["unknown", "nominal", "bounds", "identified", "plausible range", "why these bounds"]
@@ -174,7 +139,7 @@ def _parameters():
         rows.append([name, f"{u.nominal:.3g}", f"{u.low:g} to {u.high:g}",
                      f"{fit['unknowns'][name]:.3g}" if name in fit["unknowns"] else "nominal (not fitted)",
                      f"{low:.3g} to {high:.3g}" if low is not None else "", u.reason])
-    caption = (f"The parameters the paper does not give (<code>adrc_mj.scenarios.UNKNOWNS</code>), identified by "
+    caption = (f"The parameters the paper does not give (<code>adrc_mj.mount.identify.UNKNOWNS</code>), identified by "
                f"<code>adrc-mj identify</code> to Table 3's {', '.join(fit['fit'])} rows and the paper's findings "
                f"(<code>models/identified.json</code>, loss {fit['loss']:.3g}); plausible range: the values of the "
                f"{spread['members']} evaluations within a loss margin of {spread['margin']:.2g} of the best")
@@ -197,31 +162,17 @@ def _environment(command, started, wall_s):
     return _table(["what", "value"], rows, "What made this page", "environment")
 
 
-def _write_atomic(path, text):
-    """``text`` into ``path`` by way of a temporary file beside it: an interrupted run leaves the old file, or
-    none, never half of one."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp's file is private; the page is for reading
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
-def build_report(out, quick=False, log=None) -> dict:
-    """Write ``out/index.html`` (``out`` is made if missing), with progress lines on ``log`` (default: stderr).
-    ``quick``: 2 s of video instead of 10. Returns ``path``, ``bytes`` and ``wall_s``."""
-    from .cli import cmd_plot
-    from .plots import bode_figure
-    from .video import render_video
+def build_report(out, quick=False, log=None, progress: bool = True) -> dict:
+    """Write ``out/index.html`` (``out`` is made if missing), with progress lines on ``log`` (default: stderr)
+    and, with ``progress``, the video's progress bar. ``quick``: 2 s of video instead of 10. Returns ``path``,
+    ``bytes`` and ``wall_s``."""
+    from adrc_mj.front.plots import bode_figure, paper_figure
+    from adrc_mj.front.video import render_video
 
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"out={str(out)!r} is not allowed: it exists and is not a directory")
-    folder.mkdir(parents=True, exist_ok=True)
+    check_writable(folder)  # before the minute of work, not after it
     seconds = QUICK_VIDEO_SECONDS if quick else VIDEO_SECONDS
     command = shlex.join(["adrc-mj", "report", "--out", str(out), *(["--quick"] if quick else [])])
     started = datetime.datetime.now(datetime.timezone.utc)
@@ -238,7 +189,7 @@ def build_report(out, quick=False, log=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="adrc-mj-report-") as tmp:
         for scenario, caption in FIGURES:
             step(f"figure: {scenario}")
-            path = _quiet(cmd_plot, scenario=scenario, out=tmp, seed=0, set=None).strip()
+            path = paper_figure(scenario, tmp)
             figures.append(_figure(path, caption, f"adrc-mj plot --scenario {scenario}"))
         for scenario in BODE:
             step(f"Bode plot: {scenario}")
@@ -247,7 +198,7 @@ def build_report(out, quick=False, log=None) -> dict:
             figures.append(_figure(path, f"Closed-loop frequency responses, {scenario}",
                                    f"adrc-mj bode --scenario {scenario}"))
         step(f"video, {seconds:g} s")
-        info = render_video(os.path.join(tmp, "mount.mp4"), seconds=seconds, progress=True)
+        info = render_video(os.path.join(tmp, "mount.mp4"), seconds=seconds, progress=progress)
         video = _video(info, f"adrc-mj video --seconds {seconds:g}")
     step("parameters and versions")
     page = "".join([
@@ -265,6 +216,7 @@ def build_report(out, quick=False, log=None) -> dict:
         '<h2 id="versions">Environment</h2>\n', _environment(command, started, time.perf_counter() - t0),
         "</body></html>\n"])
     path = folder / "index.html"
-    _write_atomic(path, page)
+    with atomic_path(path) as part:
+        part.write_text(page, encoding="utf-8")
     step(f"wrote {path}")
     return {"path": str(path), "bytes": path.stat().st_size, "wall_s": time.perf_counter() - t0}

@@ -9,12 +9,11 @@ import os
 import sys
 import warnings
 
-from .paper import TABLES, paper_row
-from .validation import check_seeds
+from adrc_mj.core.paper import TABLES, TARGET_JE
+from adrc_mj.core.validation import check_seeds
 
 # Each command imports what it runs where it runs it: scipy, MuJoCo and the sweep's backends take about a second
 # to load, which neither ``adrc-mj --help`` nor a command that does not use them should wait for.
-TARGET_JE = 0.01  # the paper's common J_e (Tables 1-2)
 _OBSERVER_HELP = ("eso3, eso5, reso, am-eso3, am-eso5, am-reso; any order n as eso<n> / am-eso<n> (n <= 20), "
                   "resonant ones as reso / am-reso")
 
@@ -24,7 +23,7 @@ class _ScenarioNames:
     argument is checked or a command's help lists them (with a metavar, argparse does not list them earlier)."""
 
     def _names(self):
-        from .scenarios import SCENARIOS
+        from adrc_mj.scenarios import SCENARIOS
         return list(SCENARIOS)
 
     def __contains__(self, name):
@@ -62,38 +61,32 @@ def _num(x):
     return f"{x:.2f}" if abs(x) >= 1 else f"{x:.4f}"
 
 
-@contextlib.contextmanager
-def _search_progress(observer, enabled=True):
-    """A progress line on stderr for one observer's omega_o search: evaluations so far and the last one's J_e
-    (the searches take tens of evaluations, up to minutes on Monte Carlo seeds)."""
-    if not enabled:
-        yield None
-        return
-    from tqdm import tqdm
-    with tqdm(desc=f"{observer}: searching omega_o", unit=" eval", leave=False, file=sys.stderr) as bar:
-        def update(omega_o, costs):
-            bar.set_postfix_str(f"omega_o={omega_o:.4g} J_e={costs['J_e']:.4g}", refresh=False)
-            bar.update()
-        yield update
+class _SearchProgress:
+    """A progress line on stderr for each observer's omega_o search: evaluations so far and the last one's J_e
+    (the searches take tens of evaluations, up to minutes on Monte Carlo seeds). None on a stderr that is no
+    terminal (a log would fill with bars)."""
 
+    def __init__(self):
+        self.bar, self.observer = None, None
 
-def _fmt_row(row, paper, tuned_from=None):
-    def cell(key):
-        std = row.get(key + "_std")
-        ref = paper.get(key)
-        diff = f"{100 * (row[key] / ref - 1):+.1f}%" if ref else ""
-        if ref and std:  # how many one-run standard deviations the paper's single run lies from the mean
-            diff += f", {(ref - row[key]) / std:+.1f} sd"
-        diff = f" ({diff})" if diff else ""
-        spread = f" ± {_num(std)}" if std is not None else ""
-        return f"{_num(row[key])}{spread} / {ref if ref is not None else '-'}{diff}"
-    omega = f"{row['omega_o']:.2f}" + (f" (paper {tuned_from:.2f})" if tuned_from else "")
-    return (f"| {row['observer']} | {omega} | {cell('J_e')} | {cell('J_u')} | {cell('J_f')} "
-            f"| {_num(row['J_f_true'])} |")
+    def __call__(self, observer, omega_o, costs):
+        from tqdm import tqdm
+        if observer != self.observer:
+            self.close()
+            self.observer = observer
+            self.bar = tqdm(desc=f"{observer}: searching omega_o", unit=" eval", leave=False, file=sys.stderr,
+                            disable=None)
+        self.bar.set_postfix_str(f"omega_o={omega_o:.4g} J_e={costs['J_e']:.4g}", refresh=False)
+        self.bar.update()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+        self.bar = None
 
 
 def cmd_simulate(args):
-    from .simulation import simulate
+    from adrc_mj.simulation import simulate
     res = simulate(args.scenario, args.observer, args.omega_o, _overrides(args.set),
                    seeds=_seeds(args.seeds, args.seed), trace=False)
     row = res.summary()
@@ -103,91 +96,29 @@ def cmd_simulate(args):
           "  ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
 
 
-def _mount_line(row, paper):
-    if "J_e" not in row:
-        return (f"| {row['observer']} | {row['omega_o']:g} | - | {paper['J_e_1e-6']} | - | {paper['J_u']} | - | - "
-                f"| {row['status']} |")
-    return (f"| {row['observer']} | {row['omega_o']:g} | {row['J_e'] * 1e6:.3f} ({row['J_e_arcsec']:.3f}\") "
-            f"| {paper['J_e_1e-6']} | {row['J_u']:.3f} | {paper['J_u']} | {row['J_e_int'] * 1e6:.2f} "
-            f"| {row['J_u_int']:.2f} | {row['status']} |")
-
-
-def _mount_model(name):
-    """``--model``: ``identified`` (the committed fit, the default), ``estimated`` (the hand estimates) or the
-    path of an ``adrc-mj identify`` file."""
-    from .scenarios import SCENARIOS, load_identified
-
-    if name in ("identified", "estimated"):
-        return SCENARIOS["mount" if name == "identified" else "mount-estimated"]
-    return load_identified(name)
-
-
 def cmd_table(args):
-    from .expectation import expected_costs
-    from .observers import OBSERVERS
-    from .simulation import simulate
-    from .tuning import tune
-    table = TABLES[args.number]
-    scenario = table["scenario"]
-    overrides = _overrides(args.set)
-    mount = args.number == 3
-    if args.model is not None:
-        if not mount:
-            raise ValueError("--model is for Table 3: the mount's model (identified, estimated or an identify file)")
-        scenario = _mount_model(args.model)
-    if mount and (args.tune or args.expected):
-        raise ValueError(f"--{'tune' if args.tune else 'expected'} is for Tables 1-2: Table 3's observers were "
-                         f"tuned by hand on the real mount, whose friction and saturation are not linear-Gaussian")
-    if args.expected and args.seeds is not None:
-        raise ValueError("--expected computes the mean over all noise realisations: it takes no --seeds")
-    seeds = _seeds(args.seeds if args.seeds is not None else (20 if args.number == 2 else 1))
+    from adrc_mj import tables
+
+    req = tables.request(args.number, args.model, _overrides(args.set), args.seeds, args.tune, args.expected)
     if not args.json:  # rows are printed as they finish: an interrupted table keeps what it has done
-        if mount:
-            print("Table 3: the experiment replayed on the MuJoCo mount, costs over t >= 5 s; J_e and J_u as means "
-                  "over the window (the comparison), integrals beside\n")
-            print("| observer | omega_o | J_e [1e-6 rad] (arcsec) | paper J_e [1e-6] | J_u [N^2 m^2] "
-                  "| paper J_u | J_e integral [1e-6 rad s] | J_u integral [N^2 m^2 s] | status |\n"
-                  "|---|---|---|---|---|---|---|---|---|", flush=True)
-        else:
-            if args.expected:
-                print(f"Table {args.number}: {scenario}, expected values in closed form; each cell: mean ± one-run "
-                      f"std / paper (difference, paper's distance from the mean in one-run std)\n")
-            else:
-                print(f"Table {args.number}: {scenario}, {len(seeds)} seed(s); each cell: ours / paper "
-                      f"(difference)\n")
-            print("| observer | omega_o | J_e | J_u | J_f | J_f_true |\n|---|---|---|---|---|---|", flush=True)
-    rows = []
-    if mount:  # the six replays (times the seeds) as one compiled batch
-        from .sweep import evaluate_mount
-        batch = dict(zip(OBSERVERS, evaluate_mount(scenario, [(o, paper_row(3, o)["omega_o"]) for o in OBSERVERS],
-                                                   overrides, seeds)))
-    for obs in OBSERVERS:
-        paper = paper_row(args.number, obs)
-        if mount:
-            row = batch[obs]
-            line = _mount_line(row, paper)
-        else:
-            omega = paper["omega_o"]
-            if args.tune:
-                with _search_progress(obs, not args.json) as progress:
-                    omega = tune(obs, scenario, TARGET_JE, overrides, seeds, expected=args.expected,
-                                 progress=progress)
-            if args.expected:
-                row = expected_costs(scenario, obs, omega, overrides)
-            else:
-                res = simulate(scenario, obs, omega, overrides, seeds=seeds, trace=False)
-                row = {**res.summary(), "cost_dt": res.cost_dt}
-            line = _fmt_row(row, paper, paper["omega_o"] if args.tune else None)
-        row["paper"] = paper
-        rows.append(row)
-        if not args.json:
-            print(line, flush=True)
+        print("\n".join(tables.title(req)) + "\n")
+        head = tables.header(req)
+        print("| " + " | ".join(head) + " |\n" + "|---" * len(head) + "|", flush=True)
+    done = []
+    progress = _SearchProgress()
+    try:
+        for row in tables.rows(req, progress if not args.json else None):
+            done.append(row)
+            if not args.json:
+                print(tables.line(req, row), flush=True)
+    finally:
+        progress.close()
     if args.json:
-        print(json.dumps(rows, indent=2))
-    elif not mount:
-        print("\ncosts integrated by Simpson's rule on a grid refined to each loop's fastest mode, step "
-              + ", ".join(f"{r['observer']} {r['cost_dt'] * 1e3:.3g} ms" for r in rows))
-    failed = [r["observer"] for r in rows if r.get("status", "ok").startswith("error")]
+        print(json.dumps(done, indent=2))
+    else:
+        for text in tables.closing(req, done):
+            print("\n" + text)
+    failed = [r["observer"] for r in done if r["status"] in ("failed", "error")]
     if failed:  # every row is printed, but a table with rows that could not be computed is not a success
         raise RuntimeError(f"Table {args.number}: no result for {', '.join(failed)} (see the status column)")
 
@@ -199,7 +130,7 @@ def _override_grid(pairs):
 
 def cmd_sweep(args):
     """The grid observers x omega_o x seeds x overrides, appended to --out as each run finishes; resumable."""
-    from .sweep import grid, parse_omegas, sweep
+    from adrc_mj.front.sweep import grid, parse_omegas, sweep
     omegas = [w for text in args.omega_o for w in parse_omegas(text)]
     runs = grid(args.scenario, _observers(args.observer), omegas, _seeds(args.seeds, sweep=True),
                 _override_grid(args.set))
@@ -214,7 +145,7 @@ def cmd_sweep(args):
 
 def _sweep_rows(path):
     """The rows of a sweep file for a reader: a last line cut short is reported and skipped, the file untouched."""
-    from .sweep import CutRowWarning, read_rows
+    from adrc_mj.front.sweep import CutRowWarning, read_rows
     if not os.path.exists(path):
         raise ValueError(f"sweep file {path!r} does not exist")
     with warnings.catch_warnings(record=True) as caught:
@@ -226,13 +157,13 @@ def _sweep_rows(path):
 
 
 def cmd_export(args):
-    from .sweep import export
+    from adrc_mj.front.sweep import export
     rows = _sweep_rows(args.file)
     print(f"{export(rows, args.out)}: {len(rows)} rows")
 
 
 def cmd_plot_sweep(args):
-    from .plots import sweep_figure
+    from adrc_mj.front.plots import sweep_figure
     rows = _sweep_rows(args.file)
     if not rows:
         raise ValueError(f"sweep file {args.file!r} has no rows")
@@ -245,7 +176,7 @@ def cmd_plot_sweep(args):
 
 def _observers(text):
     """``O[,O...]`` (default: the paper's six), each name checked."""
-    from .observers import OBSERVERS, parse_name
+    from adrc_mj.core.observers import OBSERVERS, parse_name
     names = [o.strip() for o in text.split(",") if o.strip()] if text else list(OBSERVERS)
     if not names:
         raise ValueError(f"--observer {text!r} names no observer; known: {', '.join(OBSERVERS)}")
@@ -255,17 +186,20 @@ def _observers(text):
 
 
 def cmd_tune(args):
-    from .expectation import expected_costs
-    from .scenarios import MountScenario, get_scenario
-    from .simulation import simulate
-    from .tuning import AtBracketEdge, minimize, tune
+    from adrc_mj.study.expectation import expected_costs
+    from adrc_mj.mount.scenario import MountScenario
+    from adrc_mj.scenarios import get_scenario
+    from adrc_mj.simulation import simulate
+    from adrc_mj.tuning import AtBracketEdge, minimize, tune
     overrides = _overrides(args.set)
     linear = not isinstance(get_scenario(args.scenario), MountScenario)
     seeds = _seeds(args.seeds)
     rows = []
+    bar = _SearchProgress()
     for obs in _observers(args.observer):
         status = "ok"
-        with _search_progress(obs, not args.json) as progress:
+        progress = None if args.json else (lambda w, c, o=obs: bar(o, w, c))
+        try:
             if args.minimize:  # closed-form expectation on the linear scenarios, Monte Carlo seeds on the mount
                 try:
                     omega, _ = minimize(obs, args.scenario, args.minimize, overrides, seeds, (args.low, args.high),
@@ -275,6 +209,8 @@ def cmd_tune(args):
             else:
                 omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high),
                              progress=progress)
+        finally:
+            bar.close()
         if args.minimize and linear:
             row = expected_costs(args.scenario, obs, omega, overrides)
         else:
@@ -295,8 +231,8 @@ def cmd_tune(args):
 
 
 def cmd_bode(args):
-    from .frequency import h2_table
-    from .plots import bode_figure
+    from adrc_mj.frequency import h2_table
+    from adrc_mj.front.plots import bode_figure
     overrides = _overrides(args.set)
     path = os.path.join(args.out, f"bode-{args.scenario}.png")
     bode_figure(args.scenario, path, overrides=overrides)
@@ -312,35 +248,12 @@ def cmd_bode(args):
 
 
 def cmd_plot(args):
-    from .observers import OBSERVERS
-    from .plots import mount_figure, simulation_figure
-    from .simulation import simulate
-    overrides = _overrides(args.set)
-    path = os.path.join(args.out, f"{args.scenario}.png")
-    if args.scenario != "mount":
-        results = [simulate(args.scenario, obs, None, overrides, seed=args.seed) for obs in OBSERVERS]
-        simulation_figure(results, path, title=f"{args.scenario}: control error and control signal (paper's omega_o)")
-    else:
-        from .replay import Diverged
-        results, notes = [], []
-        for obs in OBSERVERS:
-            omega = paper_row(3, obs)["omega_o"]
-            try:
-                res = simulate("mount", obs, omega, overrides, seed=args.seed)
-            except Diverged as err:
-                notes.append(f"{obs} at omega_o={omega:g} diverged at t={err.t:.2f} s")
-                continue
-            if res.costs["saturated"]:  # a limit cycle at the torque limit would hide the other curves
-                notes.append(f"{obs} at omega_o={omega:g} unstable: torque saturated "
-                             f"{100 * res.costs['saturated']:.0f} % of the time (not drawn)")
-            else:
-                results.append(res)
-        mount_figure(results, path, notes=notes)
-    print(path)
+    from adrc_mj.front.plots import paper_figure
+    print(paper_figure(args.scenario, args.out, seed=args.seed, overrides=_overrides(args.set)))
 
 
 def cmd_video(args):
-    from .video import render_video
+    from adrc_mj.front.video import render_video
     info = render_video(args.out, observer=args.observer, omega_o=args.omega_o, seconds=args.seconds,
                         fps=args.fps, size=args.size, camera=args.camera, exaggerate=args.exaggerate,
                         overrides=_overrides(args.set), seed=args.seed, progress=not args.no_progress,
@@ -350,7 +263,7 @@ def cmd_video(args):
 
 
 def cmd_view(args):
-    from .viewer import view
+    from adrc_mj.front.viewer import view
     info = view(observer=args.observer, omega_o=args.omega_o, seconds=args.seconds, exaggerate=args.exaggerate,
                 overrides=_overrides(args.set), seed=args.seed)
     end = "window closed" if info["closed"] else "end of the run"
@@ -359,19 +272,20 @@ def cmd_view(args):
 
 
 def cmd_report(args):
-    from .report import build_report
-    info = build_report(args.out, quick=args.quick)
+    from adrc_mj.front.report import build_report
+    info = build_report(args.out, quick=args.quick, progress=not args.no_progress)
     print(f"{info['path']}: {info['bytes'] / 1e6:.1f} MB in {info['wall_s']:.0f} s")
 
 
 def cmd_identify(args):
     """Fit the mount's unknowns to Table 3 and the paper's findings; the fit file, and a JSON Lines log to resume."""
-    from .identify import Problem, identify, report
-
-    from .sweep import BACKENDS, _backend
+    from adrc_mj.core.backends import BACKENDS, check_jobs, parallel_backend
+    from adrc_mj.core.files import atomic_path
+    from adrc_mj.mount.identify import Problem, identify, report
 
     if args.backend not in BACKENDS:
         raise ValueError(f"--backend {args.backend!r} is not allowed: one of {', '.join(BACKENDS)}")
+    check_jobs(args.jobs, args.address)
     fit = [o.strip() for o in args.fit.split(",") if o.strip()]
     free = [n.strip() for n in args.free.split(",") if n.strip()] if args.free else None
     log = args.log or (os.path.splitext(args.out)[0] + ".log.jsonl")
@@ -381,7 +295,7 @@ def cmd_identify(args):
     try:
         with contextlib.ExitStack() as stack:
             if args.backend != "local":  # locally the compiled engine threads over each generation by itself
-                stack.enter_context(_backend(args.backend, args.address, args.jobs))
+                stack.enter_context(parallel_backend(args.backend, args.address, args.jobs))
             result = identify(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
                               progress=not args.no_progress)
             out = report(problem, result)
@@ -389,8 +303,8 @@ def cmd_identify(args):
         print(f"\nadrc-mj: interrupted; the evaluations so far are in {log}: the same command resumes",
               file=sys.stderr)
         raise
-    with open(args.out, "w") as fh:
-        json.dump(out, fh, indent=1)
+    with atomic_path(args.out) as part:
+        part.write_text(json.dumps(out, indent=1))
     print(json.dumps({k: out[k] for k in ("unknowns", "loss", "table3")}, indent=1))
 
 
@@ -551,6 +465,7 @@ def main(argv=None):
                        "the video, the mount's parameters and the versions")
     p.add_argument("--out", required=True, help="folder for index.html (made if missing)")
     p.add_argument("--quick", action="store_true", help="a 2 s video instead of 10 s")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_report)
 
     args = parser.parse_args(argv)

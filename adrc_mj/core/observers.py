@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from .validation import check_number
+from adrc_mj.core.validation import check, check_number
 
 OBSERVERS = ("eso3", "eso5", "reso", "am-eso3", "am-eso5", "am-reso")
 _NAME = re.compile(r"^(?P<am>am-)?(?:(?P<reso>reso)|eso(?P<n>\d+))$")
@@ -113,6 +113,16 @@ def _am_matrices(A: np.ndarray, b: np.ndarray, kappa: np.ndarray, omega_o: float
             F[2 * i + r] = A[row] @ S + gain * eps[:m]
             G[2 * i + r] = gain * eps[m], b[row]
     return F, G, L
+
+
+@dataclass(frozen=True)
+class ObserverParams:
+    """Parameters shared by the observers of a scenario (``omega_o`` is chosen per observer)."""
+
+    omega_r: float = 15.0
+
+    def __post_init__(self):
+        check(self, "omega_r", 0, strict=True)
 
 
 class Unstable(ValueError):

@@ -1,9 +1,9 @@
-"""MuJoCo telescope mount for a sampled position controller on the vertical (azimuth) axis.
+"""The MuJoCo telescope mount's model and parameters: the MJCF (``models/scene.xml``), the switches of the
+simulation around it, and the axis parameters written into a copy of it.
 
-:class:`Mount` loads ``models/scene.xml`` (two-axis gearless fork mount, each axis a two-mass system:
-motor rotor + a compliant hinge, vertical-axis mode 75 rad/s) and steps it at the control period
-``Ts`` with ``Ts / timestep`` physics substeps.  Every substep it writes, through ``data.ctrl`` and
-``data.qfrc_applied``:
+The MJCF is a two-axis gearless fork mount, each axis a two-mass system (motor rotor + a compliant hinge).
+What the MJCF does not hold is a parameter dataclass here, used by :mod:`adrc_mj.mount.engine`, which every
+physics substep writes, through ``data.ctrl`` and ``data.qfrc_applied``:
 
 * azimuth motor joint ``az_motor``: motor torque (commanded torque, saturated, then optionally lagged by the
   current loop) + external disturbance ``A sin(omega t + phase)`` - LuGre friction;
@@ -15,18 +15,9 @@ torque is held (ZOH) over the period.
 
 Sign conventions: all ``tau_*`` are torques *on* the azimuth rotor, so that over one period
 ``J q'' ~ tau_applied + tau_friction + tau_disturbance + (flexible coupling)``; ``tau_friction = -F_LuGre``.
-Per-period values (``tau_applied``, ``tau_friction``, ``tau_disturbance``, ``tau_el``) are means over the
-physics substeps of the last control period: the zero-order-hold equivalents of what the rotor felt.
 
-The physics, sensors and costs live in :mod:`adrc_mj.engine` (compiled, N simulations at once); this module
-holds their parameters, the model loader and :class:`Mount`, the engine's one-simulation front.
-
-Example
--------
->>> m = Mount()                 # defaults: friction, disturbance on; noise, delay, lag, limit off
->>> y = m.reset(seed=0)
->>> for k in range(1000):
-...     y = m.step(-2e3 * y)    # any sampled control law: torque command from the encoder reading
+Models: the MJCF is compiled once per file and cached privately; :func:`load_model` and :func:`model_for` hand
+out copies, which the caller owns, so that nothing one run writes into its model reaches another.
 """
 
 from __future__ import annotations
@@ -40,12 +31,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .friction import LuGreParams
-from .validation import check
+from adrc_mj.core.friction import LuGreParams
+from adrc_mj.core.validation import check
 
-__all__ = ["TORQUE_LIMIT", "model_path", "load_model", "model_for", "validate_model", "AxisParams",
-           "DisturbanceParams", "EncoderParams", "ElevationHold", "MountParams", "Mount",
-           "ELEVATION_FRICTION", "ENCODER_QUANTUM"]
+__all__ = ["TORQUE_LIMIT", "model_path", "load_model", "model_for", "apply_axis", "validate_model", "AxisParams",
+           "DisturbanceParams", "EncoderParams", "ElevationHold", "Friction", "MountParams", "ELEVATION_FRICTION",
+           "ENCODER_QUANTUM", "TAU_I_MAX"]
 
 #: The azimuth actuator's torque limit (N m) wherever one must be finite (the env's normalised action, the
 #: replay): an estimate for a direct-drive motor of this class. ``Mount`` itself defaults to no limit.
@@ -58,18 +49,22 @@ ENCODER_QUANTUM = 2.0 * math.pi / 2**32
 #: an estimate, nothing about the elevation axis is published).
 ELEVATION_FRICTION = LuGreParams().scaled(0.5)
 
+#: the slowest current loop (s): ten control periods; beyond, the "current loop" would be the slowest part of
+#: the position loop, which no drive of this class is
+TAU_I_MAX = 1e-2
+
+#: the largest MJCF file read (the committed scene is 8 kB): /dev/zero or a huge file is refused unread
+MAX_MJCF_BYTES = 2**24
+
 _JOINTS = ("az_motor", "az_flex", "el_motor", "el_flex")
 
 
 def model_path(name: str = "scene.xml") -> Path:
     """Absolute path of ``adrc_mj/models/<name>`` (package data; in the source tree a link to ``models/``)."""
-    path = Path(__file__).resolve().parent / "models" / name
+    path = Path(__file__).resolve().parent.parent / "models" / name
     if not path.is_file():
         raise FileNotFoundError(f"model file {name!r} not found in {path.parent}")
     return path
-
-
-_default_model_path = model_path  # Mount's argument of the same name shadows the function
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -160,7 +155,7 @@ class AxisParams:
       compliance's stiffness ``k``.
     * ``zeta``: its damping ratio, ``c = 2 zeta sqrt(k J_rotor J_load / J)``.
 
-    The MJCF as authored is J = 30.0, load_share = 0.2, mode = 75, zeta = 0.03 (``MountParams.axis = None``).
+    The defaults are the MJCF as authored: J = 30, load_share = 0.2, mode = 75, zeta = 0.03.
     """
 
     J: float = 30.0
@@ -176,58 +171,91 @@ class AxisParams:
 
 
 @dataclass(frozen=True)
+class Friction:
+    """One axis's LuGre friction: the set ``lugre`` with its Coulomb, static and bristle torques (Fc, Fs, s0, s1)
+    scaled by ``level`` and its viscous term (s2) by ``viscous``; ``enabled=False``: none.
+
+    The mount's (``mount.friction_az``, ``mount.friction_el``) and the controller's model of it
+    (``controller.friction_model``, for ``h_m_hat``) are each one of these, set apart: ``--set
+    mount.friction_az.level=1.2`` makes the mount's friction 20 % stronger than the controller believes.
+    """
+
+    enabled: bool = True
+    level: float = 1.0
+    viscous: float = 1.0
+    lugre: LuGreParams = field(default_factory=LuGreParams)
+
+    def __post_init__(self) -> None:
+        check(self, "level", 0, 1e3, strict=True)
+        check(self, "viscous", 0, 1e3)
+        _check(isinstance(self.lugre, LuGreParams), f"Friction.lugre must be a LuGreParams, got {self.lugre!r}")
+
+    def params(self) -> LuGreParams | None:
+        """The LuGre set that acts (None when disabled)."""
+        if not self.enabled:
+            return None
+        p, k = self.lugre, self.level
+        return LuGreParams(Fc=p.Fc * k, Fs=p.Fs * k, vs=p.vs, s0=p.s0 * k, s1=p.s1 * k, s2=p.s2 * self.viscous)
+
+
+@dataclass(frozen=True)
 class MountParams:
     """Every switch of the mount simulation.
 
     Ts : control period (s), default 1e-3; a positive integer multiple of the model timestep (0.5 ms).
-    friction_az, friction_el : LuGre parameters of each motor joint, or None for no friction.
+    friction_az, friction_el : each motor joint's LuGre friction (:class:`Friction`).
     disturbance : external torque on the azimuth motor (:class:`DisturbanceParams`).
     encoder : :class:`EncoderParams`.
-    tau_i : current-loop time constant (s) of a first-order lag between the (saturated) command and the
-        motor torque; 0 (default) = off, 3e-4 = the estimated loop.
+    tau_i : current-loop time constant (s, up to :data:`TAU_I_MAX`) of a first-order lag between the (saturated)
+        command and the motor torque; 0 (default) = off, 3e-4 = the estimated loop.
     delay : computation delay (s, 0 to Ts): each command reaches the current loop ``delay`` after its sample,
         the previous one held until then; 0 (default) = off.
     torque_limit : saturation of the azimuth torque command (N m), inf (default) = off, e.g. 50.
     el_hold : :class:`ElevationHold`.
-    axis : :class:`AxisParams` written into the model, or None (default) for the MJCF as authored.
+    axis : the vertical axis's :class:`AxisParams`, written into the model (default: the MJCF as authored).
     """
 
     Ts: float = 1e-3
-    friction_az: LuGreParams | None = field(default_factory=LuGreParams)
-    friction_el: LuGreParams | None = ELEVATION_FRICTION
+    friction_az: Friction = field(default_factory=Friction)
+    friction_el: Friction = field(default_factory=lambda: Friction(lugre=ELEVATION_FRICTION))
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     encoder: EncoderParams = field(default_factory=EncoderParams)
     tau_i: float = 0.0
     delay: float = 0.0
     torque_limit: float = math.inf
     el_hold: ElevationHold = field(default_factory=ElevationHold)
-    axis: AxisParams | None = None
+    axis: AxisParams = field(default_factory=AxisParams)
 
     def __post_init__(self) -> None:
         check(self, "Ts", 0, strict=True)  # a multiple of the model timestep: checked by Mount
-        check(self, "tau_i", 0)
+        check(self, "tau_i", 0, TAU_I_MAX)
         check(self, "delay", 0, self.Ts)
         check(self, "torque_limit", 0, strict=True, allow_inf=True)
-        for n, cls in (("friction_az", LuGreParams), ("friction_el", LuGreParams),
-                       ("disturbance", DisturbanceParams), ("encoder", EncoderParams),
-                       ("el_hold", ElevationHold), ("axis", AxisParams)):
+        for n, cls in (("friction_az", Friction), ("friction_el", Friction), ("disturbance", DisturbanceParams),
+                       ("encoder", EncoderParams), ("el_hold", ElevationHold), ("axis", AxisParams)):
             v = getattr(self, n)
-            if v is None and (n.startswith("friction") or n == "axis"):
-                continue
             _check(isinstance(v, cls), f"MountParams.{n} must be a {cls.__name__}, got {type(v).__name__}")
 
 
 def load_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile an MJCF file (default :func:`model_path` ``("scene.xml")``) and check it is a mount model.
+    """A mount model compiled from an MJCF file (default :func:`model_path` ``("scene.xml")``) and checked: a
+    copy that the caller owns (the compiled model is cached per file: compiling takes about 20 ms)."""
+    return copy.copy(_compiled(path))
 
-    The compiled model is cached per file (compiling takes about 20 ms, a fifth of a 20 s replay) and shared:
-    simulations read it and never write it; copy it (``copy.copy``) to change a parameter."""
-    path = Path(path).resolve() if path is not None else _default_model_path()
-    return _load_model(path, path.stat().st_mtime_ns if path.is_file() else 0)
+
+def _compiled(path: str | Path | None = None) -> mujoco.MjModel:
+    """The cached compiled model of ``path``, shared: never handed out, never written."""
+    path = Path(path).resolve() if path is not None else model_path()
+    return _compile(path, path.stat().st_mtime_ns if path.is_file() else 0)
 
 
 @functools.lru_cache(maxsize=16)
-def _load_model(path: Path, mtime_ns: int) -> mujoco.MjModel:
+def _compile(path: Path, mtime_ns: int) -> mujoco.MjModel:
+    if path.exists() and not path.is_file():  # a folder, a FIFO (MuJoCo would wait on it for ever), a device
+        raise ValueError(f"mount model {str(path)!r} is not a regular file")
+    if path.is_file() and path.stat().st_size > MAX_MJCF_BYTES:
+        raise ValueError(f"mount model {str(path)!r} is {path.stat().st_size:,} bytes: no MJCF of a mount is "
+                         f"larger than {MAX_MJCF_BYTES:,}")
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:  # MuJoCo's compiler errors (e.g. negative inertia) are ValueErrors
@@ -237,17 +265,9 @@ def _load_model(path: Path, mtime_ns: int) -> mujoco.MjModel:
 
 
 def model_for(params: MountParams, path: str | Path | None = None) -> mujoco.MjModel:
-    """The model of a simulation with ``params``: the MJCF (cached), with ``params.axis`` written into a copy."""
-    base = load_model(path)
-    if params.axis is None:
-        return base
-    return _axis_model(base, params.axis)
-
-
-@functools.lru_cache(maxsize=256)
-def _axis_model(base: mujoco.MjModel, axis: AxisParams) -> mujoco.MjModel:
-    model = copy.copy(base)
-    apply_axis(model, axis, base)
+    """A model for a simulation with ``params``, owned by the caller: the MJCF with ``params.axis`` written in."""
+    model = load_model(path)
+    apply_axis(model, params.axis, _compiled(path))
     return model
 
 
@@ -295,124 +315,3 @@ def validate_model(m: mujoco.MjModel, name="<given MjModel>") -> None:
     for actuator in ("az", "el"):
         _check(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator) >= 0,
                f"mount model {name} has no actuator named {actuator!r}")
-
-
-class Mount:
-    """The mount, stepped at the control period: one simulation of :class:`adrc_mj.engine.MountEngine`.
-
-    Parameters
-    ----------
-    params : :class:`MountParams` (defaults if None).
-    model_path : MJCF file (scene or mount); default :func:`model_path` ``("scene.xml")``.
-    model, data : an ``MjModel`` and ``MjData`` owned by someone else (the gymnasium env) instead of a file.
-
-    Attributes after :meth:`step` (see the module docstring for signs and averaging)
-    -------------------------------------------------------------------------------
-    t : time at the end of the last period (s).
-    y : encoder reading returned by the last step / reset (rad).
-    tau_cmd, tau_sat : last command, and after saturation (N m).
-    tau_applied : mean motor torque over the last period, after saturation and current lag (N m):
-        what an observer should be fed.
-    tau_friction, tau_disturbance : mean friction / disturbance torque on the azimuth rotor (N m).
-    tau_el : mean elevation holding torque (N m).
-    q, dq : true azimuth motor angle (rad) and velocity (rad/s); ``q_load``: tube azimuth (motor + flex).
-    q_el : elevation motor angle (rad from zenith).
-
-    A MuJoCo warning (MuJoCo then resets the state) makes :meth:`step` raise
-    :class:`adrc_mj.engine.SimulationFailed`.
-    """
-
-    def __init__(self, params: MountParams | None = None, model_path: str | Path | None = None,
-                 model: mujoco.MjModel | None = None, data: mujoco.MjData | None = None) -> None:
-        from .engine import STATE, MountEngine
-        from .scenarios import MountScenario
-
-        self.params = MountParams() if params is None else params
-        _check(isinstance(self.params, MountParams),
-               f"params must be a MountParams, got {type(self.params).__name__}")
-        if model is None:
-            model = load_model(model_path)
-            self.model_file = Path(model_path) if model_path is not None else _default_model_path()
-        else:
-            self.model_file = model_path or "<given MjModel>"
-        self.engine = MountEngine([MountScenario(mount=self.params)], model=model,
-                                  datas=None if data is None else [data], stop_on_divergence=False)
-        self.model, self.data = self.engine.models[0], self.engine.datas[0]
-        self.h, self.n_substeps, self.Ts = self.engine.h, self.engine.n_substeps, self.params.Ts
-        self._qa_az, self._qa_azf = self.engine.qa["az_motor"], self.engine.qa["az_flex"]
-        self._qa_el, self._i_az = self.engine.qa["el_motor"], self.engine.dof["az_motor"]
-        self._S, self._cols = self.engine.S[0], STATE
-
-    def reset(self, seed: int | None = None, q0: float = 0.0) -> float:
-        """Tube at zenith at rest, azimuth motor at ``q0`` (rad), elevation compliance pre-deflected by
-        gravity (static equilibrium), bristles relaxed, torques zero, time 0; returns the encoder reading.
-        ``seed`` seeds the numpy Generator used for encoder noise."""
-        _check(isinstance(q0, (int, float)) and math.isfinite(q0), f"q0={q0!r} is not allowed: a finite number")
-        self.engine.reset(seeds=[seed], q0=float(q0))
-        return self.y
-
-    def step(self, tau_cmd: float, tau_el: float | None = None) -> float:
-        """Apply the azimuth torque command ``tau_cmd`` (N m, held over one control period) and return the
-        encoder reading at the end of the period (or the previous one with ``encoder.delay``).
-
-        ``tau_el`` commands the elevation motor directly (saturated at the same limit) instead of the
-        elevation hold; :attr:`y_el` then reads its encoder."""
-        from .engine import SimulationFailed
-
-        tau_cmd = float(tau_cmd)
-        if not math.isfinite(tau_cmd):
-            raise ValueError(f"torque command must be finite, got {tau_cmd!r}")
-        if tau_el is not None:
-            tau_el = float(tau_el)
-            if not math.isfinite(tau_el):
-                raise ValueError(f"elevation torque command must be finite, got {tau_el!r}")
-        if self.engine.failure(0) is not None:
-            raise SimulationFailed(f"the mount cannot step: {self.engine.failure(0)}; reset it first")
-        self.engine.step([tau_cmd], None if tau_el is None else [tau_el])
-        if self.engine.failure(0) is not None:
-            raise SimulationFailed(f"mount simulation: {self.engine.failure(0)}")
-        return self.y
-
-    # ------------------------------------------------------------------ read-outs
-    def _state(name):  # noqa: N805 - a property over the engine's state row
-        return property(lambda self: float(self._S[self._cols[name]]), doc=f"Engine state {name!r}.")
-
-    t = _state("t")
-    y = _state("y")
-    y_el = _state("y_el")
-    tau_cmd = _state("tau_cmd")
-    tau_sat = _state("tau_sat")
-    tau_applied = _state("tau_applied")
-    tau_friction = _state("tau_friction")
-    tau_disturbance = _state("tau_disturbance")
-    tau_el = _state("tau_el")
-    del _state
-
-    @property
-    def q(self) -> float:
-        """True azimuth motor angle (rad)."""
-        return float(self.data.qpos[self._qa_az])
-
-    @property
-    def dq(self) -> float:
-        """True azimuth motor velocity (rad/s)."""
-        return float(self.data.qvel[self._i_az])
-
-    @property
-    def q_load(self) -> float:
-        """Azimuth of the load (fork and tube): motor angle + flex deflection (rad)."""
-        return float(self.data.qpos[self._qa_az] + self.data.qpos[self._qa_azf])
-
-    @property
-    def q_el(self) -> float:
-        """Elevation motor angle from zenith (rad)."""
-        return float(self.data.qpos[self._qa_el])
-
-    def warnings(self) -> dict[str, int]:
-        """MuJoCo warning counters that are non-zero (empty when the run was clean)."""
-        out = {}
-        for i in range(len(self.data.warning)):
-            cnt = int(self.data.warning[i].number)
-            if cnt:
-                out[mujoco.mjtWarning(i).name] = cnt
-        return out

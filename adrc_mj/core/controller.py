@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .validation import check
+from adrc_mj.core.validation import check
 
 
 @dataclass(frozen=True)

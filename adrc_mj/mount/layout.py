@@ -1,0 +1,120 @@
+"""The engine's state as rows of float64 arrays, one row per simulation, with named columns: ``P_*`` the plant's
+parameters, ``S_*`` its state, ``C_*`` a controller's parameters and state. The compiled loop
+(:mod:`adrc_mj.mount.engine`) reads them by these names, so it reads like the paper's loop; the Python side
+fills them (:func:`plant_row`, :class:`ControllerRows`) and reads them (:data:`STATE`, :data:`READOUT`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
+# computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and
+# elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation hold, reference, cost window,
+# divergence limit.
+(P_TS, P_H, P_NSUB, P_LIM, P_TAU_I, P_DELAY, P_D_AMP, P_D_W, P_D_PHASE, P_D_LOAD,
+ P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
+ P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
+ P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
+ P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(38)
+# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder
+# readings, the period's torques (means over its substeps), the reference at the end of the period, true error,
+# motor and load azimuth, running costs, status, noise read index.
+(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
+ S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U, S_N_COST,
+ S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(30)
+# Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat; then its state:
+# period count, pending measurement, estimates, h_m_hat, the model's bristle, status.
+(C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS, C_F_ON, C_F_FC, C_F_DF, C_F_IVS, C_F_S0, C_F_S1, C_F_S2,
+ C_K, C_Y, C_E_HAT, C_ED_HAT, C_F_HAT, C_H_HAT, C_Z, C_STATUS, NC) = range(22)
+
+#: named columns of the plant state that the fronts read
+STATE = {"t": S_T, "y": S_Y, "y_el": S_Y_EL, "tau_cmd": S_TAU_CMD, "tau_sat": S_TAU_SAT,
+         "tau_applied": S_TAU_APPLIED, "tau_friction": S_TAU_FR, "tau_disturbance": S_TAU_D, "tau_el": S_TAU_EL,
+         "e": S_E, "q": S_Q, "q_load": S_Q_LOAD}
+
+#: statuses of a simulation (``S_STATUS``): still fine, lost the reference (or a non-finite estimate or
+#: command), stopped by a MuJoCo warning (MuJoCo reset its state)
+OK, DIVERGED, FAILED = 0, 1, 2
+
+#: recorded signals (``record=True``), one row per control period
+SIGNALS = ("q", "q_meas", "q_d", "e", "tau", "tau_cmd", "f_hat", "e_dot_hat", "h_m_hat", "tau_friction",
+           "tau_disturbance")
+
+#: :meth:`MountEngine.readout`'s rows: the time, the last period's state, then Table 3's costs (:data:`COSTS`)
+READOUT = ("t", "e", "q", "q_load", "tau_applied", "tau_friction", "tau_disturbance",
+           "J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
+COSTS = READOUT[7:]
+
+# model indices shared by all simulations (``I``): sizes, then qpos/dof/actuator addresses
+I_NQ, I_NV, I_NU, I_QA_AZ, I_QA_AZF, I_QA_EL, I_DOF_AZ, I_DOF_AZF, I_DOF_EL, I_U_AZ, I_U_EL, NI = range(12)
+
+
+def _lugre_row(p) -> list[float]:
+    if p is None:
+        return [0.0] * 7
+    return [1.0, p.Fc, p.Fs - p.Fc, 1.0 / p.vs, p.s0, p.s1, p.s2]
+
+
+def plant_row(scn, h: float) -> np.ndarray:
+    """The ``P_*`` row of one :class:`~adrc_mj.mount.scenario.MountScenario` for a model whose timestep is ``h``."""
+    mp = scn.mount
+    ratio = mp.Ts / h
+    n = int(round(ratio))
+    if not (n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)):
+        raise ValueError(f"control period Ts={mp.Ts!r} s must be a positive integer multiple of the model timestep "
+                         f"{h!r} s (Ts/timestep = {ratio!r})")
+    dist, enc, hold = mp.disturbance, mp.encoder, mp.el_hold
+    row = [mp.Ts, h, n, mp.torque_limit, mp.tau_i, mp.delay, dist.amplitude if dist.enabled else 0.0, dist.omega,
+           dist.phase, dist.load_share, *_lugre_row(mp.friction_az.params()), *_lugre_row(mp.friction_el.params()),
+           enc.quantum, enc.subdiv_amplitude, 2.0 * math.pi / enc.subdiv_period, enc.noise_std, float(enc.delay),
+           float(hold.enabled), hold.kp, hold.kd, hold.q_ref,
+           scn.reference.amplitude, scn.reference.omega, scn.t_from, scn.divergence_limit]
+    return np.array(row, dtype=np.float64)
+
+
+class ControllerRows:
+    """The ``C_*`` rows, observer states and padded observer matrices of a batch of ADR controllers.
+
+    ``oms[i] = [[Ad, Bd], [C Ad, C Bd]]`` of controller i; ``OM`` holds them padded with zeros to the largest
+    observer of the batch: a padded state stays zero, so observers of different sizes share one array."""
+
+    def __init__(self, rows, oms: list[np.ndarray]):
+        self.oms = list(oms)
+        n, m = len(self.oms), max(om.shape[1] - 2 for om in self.oms)
+        self.C = np.array(rows, dtype=np.float64).reshape(n, NC)
+        self.OM = np.zeros((n, m + 3, m + 2))
+        for i, om in enumerate(self.oms):
+            mi = om.shape[1] - 2  # rows: state, then the 3 estimates; columns: state, then y and u
+            for rows_to, rows_from in ((slice(0, mi), slice(0, mi)), (slice(m, m + 3), slice(mi, mi + 3))):
+                self.OM[i, rows_to, :mi] = om[rows_from, :mi]
+                self.OM[i, rows_to, m:] = om[rows_from, mi:]
+        self.X = np.zeros((n, m))
+        self.W = np.zeros((n, m + 3))  # each simulation's scratch for x+ and the estimates
+        self._initial = self.C.copy()
+
+    @staticmethod
+    def row(controller, Ts: float, friction) -> np.ndarray:
+        """One controller's row: eq. (3)'s gains, its switch-on and torque limit, the sample period and the LuGre
+        model of ``h_m_hat`` (None: ``h_m_hat = 0``)."""
+        row = np.zeros(NC)
+        row[[C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS]] = (controller.kp, controller.kd, controller.J_hat,
+                                                               controller.t_on, controller.tau_max, Ts)
+        row[C_F_ON:C_F_S2 + 1] = _lugre_row(friction)
+        return row
+
+    @staticmethod
+    def concat(parts: list["ControllerRows"]) -> "ControllerRows":
+        """One batch from several (each at its initial state)."""
+        return ControllerRows(np.vstack([p._initial for p in parts]), [om for p in parts for om in p.oms])
+
+    def reset(self, ids=None) -> None:
+        ids = slice(None) if ids is None else ids
+        self.C[ids] = self._initial[ids]
+        self.X[ids] = 0.0
+
+
+def observation_columns(both_axes: bool = False) -> list[int]:
+    """The columns of the plant state that make an env's observation."""
+    return [S_Y, S_QD, S_DQD, S_DDQD, S_TAU_APPLIED] + ([S_Y_EL, S_TAU_EL] if both_axes else [])

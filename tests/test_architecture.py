@@ -1,0 +1,130 @@
+"""The folders are the architecture: imports run one way (core, then study and mount beside each other, then the
+modules of the package's root that serve both, then front), no module imports one that imports it back, the docs'
+source layout lists every module, and numba's cache stamp covers every source the compiled code is made of."""
+import ast
+import importlib
+import inspect
+import re
+from pathlib import Path
+
+import numba
+
+import adrc_mj
+from adrc_mj.core import jit
+
+ROOT = Path(adrc_mj.__file__).parent
+# each module's layer, by its dotted name's prefix (the longest prefix wins)
+LAYERS = {"adrc_mj.core": 0, "adrc_mj.study": 1, "adrc_mj.mount": 1, "adrc_mj.scenarios": 2, "adrc_mj.simulation": 2,
+          "adrc_mj.tuning": 2, "adrc_mj.frequency": 2, "adrc_mj.tables": 2, "adrc_mj.front": 3, "adrc_mj.envs": 3,
+          "adrc_mj": 4}
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {module_name(p): p for p in sorted(ROOT.rglob("*.py")) if "__pycache__" not in p.parts}
+
+
+def layer(name: str) -> tuple[int, str]:
+    prefix = max((p for p in LAYERS if name == p or name.startswith(p + ".")), key=len)
+    return LAYERS[prefix], prefix
+
+
+def imports(name: str) -> set[str]:
+    """The package's modules that ``name`` imports, at any depth of its code (a function's imports count)."""
+    tree = ast.parse(MODULES[name].read_text())
+    package = name if MODULES[name].name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[:len(package.split(".")) - node.level + 1] + ([base] if base else []))
+            for alias in node.names:
+                for candidate in (f"{base}.{alias.name}", base):
+                    if candidate in MODULES:
+                        found.add(candidate)
+                        break
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name in MODULES}
+    found.discard(name)
+    return {m for m in found if m != "adrc_mj" or name == "adrc_mj"}
+
+
+GRAPH = {name: imports(name) for name in MODULES}
+
+
+def test_imports_run_downward_and_study_and_mount_stay_apart():
+    upward = [(a, b) for a, deps in GRAPH.items() for b in deps if layer(b)[0] > layer(a)[0]]
+    assert upward == []
+    across = [(a, b) for a, deps in GRAPH.items() for b in deps
+              if {layer(a)[1], layer(b)[1]} == {"adrc_mj.study", "adrc_mj.mount"}]
+    assert across == []
+
+
+def test_no_module_imports_one_that_imports_it_back():
+    cycles, state = [], {}
+
+    def visit(node, stack):
+        state[node] = "open"
+        for dep in sorted(GRAPH[node]):
+            if state.get(dep) == "open":
+                cycles.append(stack[stack.index(dep):] + [dep])
+            elif dep not in state:
+                visit(dep, stack + [dep])
+        state[node] = "done"
+    for name in sorted(GRAPH):
+        if name not in state:
+            visit(name, [name])
+    assert cycles == []
+
+
+def test_the_command_line_is_imported_by_nothing():
+    assert [a for a, deps in GRAPH.items() if "adrc_mj.front.cli" in deps and a != "adrc_mj.__main__"] == []
+
+
+def test_docs_source_layout_lists_every_module():
+    text = (ROOT.parent / "docs" / "api.md").read_text()
+    section = text.split("## Source layout", 1)[1].split("\n## ", 1)[0]
+    listed = set(re.findall(r"([a-z_]+/)?([a-z_]+\.py)", section))
+    files = {str(p.relative_to(ROOT)) for p in MODULES.values() if p.name != "__init__.py"}
+    missing = sorted(f for f in files if (f"{Path(f).parent}/" if "/" in f else "", Path(f).name) not in listed)
+    assert missing == []
+
+
+def _top_level_names() -> dict[str, set[str]]:
+    """name -> the package's source files (relative) that assign it at their top level."""
+    defined: dict[str, set[str]] = {}
+    for name, path in MODULES.items():
+        rel = str(path.relative_to(ROOT))
+        for node in ast.parse(path.read_text()).body:
+            targets = []
+            if isinstance(node, ast.Assign):
+                targets = [t for target in node.targets for t in ast.walk(target) if isinstance(t, ast.Name)]
+            elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                targets = [node]
+            for t in targets:
+                defined.setdefault(getattr(t, "id", getattr(t, "name", None)), set()).add(rel)
+    return defined
+
+
+def test_the_cache_stamp_covers_every_source_the_compiled_code_reads():
+    defined = _top_level_names()
+    needed = set()
+    for name in MODULES:
+        if name == "adrc_mj.__main__":  # it runs the command line
+            continue
+        module = importlib.import_module(name)
+        for obj in vars(module).values():
+            if not isinstance(obj, numba.core.registry.CPUDispatcher):
+                continue
+            func = obj.py_func
+            source = Path(inspect.getfile(func))
+            if not source.absolute().is_relative_to(ROOT):
+                continue
+            needed.add(str(source.absolute().relative_to(ROOT)))
+            for ref in func.__code__.co_names:  # globals, and attributes read off modules (layout.S_K)
+                needed |= defined.get(ref, set())
+    assert sorted(needed - set(jit.COMPILED)) == []
