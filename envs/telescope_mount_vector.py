@@ -71,7 +71,7 @@ class TelescopeMountVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, scenario="mount", overrides: dict | None = None,
                  torque_limit: float = TORQUE_LIMIT, both_axes: bool = False, render_mode: str | None = None,
                  max_episode_steps: int | None = None, **kwargs):
-        check_number("num_envs", num_envs, 1, integer=True)
+        num_envs = check_number("num_envs", num_envs, 1, integer=True)
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not allowed in the vector env: None (render a single "
                              f"TelescopeMountEnv)")
@@ -80,10 +80,10 @@ class TelescopeMountVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.torque_limit = scn.mount.torque_limit
         self.render_mode = None
-        self.engine = engine.MountEngine([scn] * self.num_envs)
         self._steps = int(round(scn.T / scn.mount.Ts))
         if max_episode_steps is not None:
-            self._steps = min(self._steps, int(max_episode_steps))
+            self._steps = min(self._steps, check_number("max_episode_steps", max_episode_steps, 1, integer=True))
+        self.engine = engine.MountEngine([scn] * self.num_envs)
         n_obs, n_act = (7, 2) if both_axes else (5, 1)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float64)
         self.single_action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float64)
@@ -95,6 +95,7 @@ class TelescopeMountVectorEnv(VectorEnv):
         self._masks = ["_" + key for key in (*E.READOUT, "diverged")]
         self._cols = np.array(E.observation_columns(self.both_axes))
         self._cmd, self._cmd_el = np.zeros(self.num_envs), np.zeros(self.num_envs)
+        self._needs_reset = True
 
     def _reset_ids(self, ids) -> None:
         self.engine.reset(ids, seeds=[int(self._rngs[i].integers(2**63)) for i in ids])
@@ -111,10 +112,13 @@ class TelescopeMountVectorEnv(VectorEnv):
                                  f"({self.num_envs})")
             self._rngs = [np.random.default_rng(s) for s in seeds]
         self._reset_ids(np.arange(self.num_envs))
+        self._needs_reset = False
         return (self.engine.observation(self.both_axes),
                 {"t": np.zeros(self.num_envs), "_t": np.ones(self.num_envs, dtype=np.bool_)})
 
     def step(self, actions):
+        if self._needs_reset:
+            raise RuntimeError("step() before reset(): call reset() first")
         eng = self.engine
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != self.action_space.shape:

@@ -11,7 +11,8 @@
   </visual>
 
   <asset>
-    <texture type="skybox" builtin="gradient" rgb1="0.05 0.07 0.15" rgb2="0 0 0" width="512" height="3072"/>
+    <!-- a smooth gradient: 128 px a face looks as 512 do, and each model copy carries 0.3 MB instead of 4.7 -->
+    <texture type="skybox" builtin="gradient" rgb1="0.05 0.07 0.15" rgb2="0 0 0" width="128" height="768"/>
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.22 0.24 0.26"
              rgb2="0.16 0.18 0.20" markrgb="0.8 0.8 0.8" width="300" height="300"/>
     <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.1"/>

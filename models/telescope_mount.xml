@@ -29,6 +29,10 @@
 
   <option integrator="implicitfast" timestep="0.0005"/>
 
+  <!-- The arena of each MjData: no contacts, at most the elevation's range limit as a constraint, so a step uses
+       under 2 kB (measured: 1016 bytes of arena, 600 of stack); MuJoCo's default reserves 13 MB a simulation. -->
+  <size memory="256K"/>
+
   <default>
     <default class="mount">
       <geom type="cylinder" contype="0" conaffinity="0" group="2" density="0"/>

@@ -162,9 +162,12 @@ def test_bad_runs_are_clear_errors(runs, word):
 def test_a_replays_thread_count_lasts_for_that_call_only():
     from adrc_mj.mount import engine as E
 
-    before = (E.numba.get_num_threads(), E.POOL.size())
+    before = (E.workers(), E.POOL.size())
+    assert before[0] == before[1] >= 1  # this machine's cores beyond the caller's
+    with E.threads(1):
+        assert E.workers() == 0 and E.POOL.size() == before[1]
     (alone,) = replay_many([RUNS[0]], nthread=1)
-    assert alone.status == "ok" and (E.numba.get_num_threads(), E.POOL.size()) == before
+    assert alone.status == "ok" and (E.workers(), E.POOL.size()) == before
 
 
 def test_bad_thread_counts_and_vector_arguments():
@@ -357,26 +360,77 @@ def test_two_threads_stepping_at_once_get_what_each_gets_alone():
     assert np.array_equal(a.S, a_alone.S) and np.array_equal(b.S, b_alone.S) and not np.array_equal(a.S, b.S)
 
 
-@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork on this platform")
-def test_a_forked_child_steps_without_its_parents_workers():
+def _fork(target, *args, timeout=120):
+    """The exit code of ``target(*args)`` in a forked child, None if it hangs past ``timeout``."""
     import multiprocessing
 
-    eng, _ = _stepping_engines()
-    eng.step(np.zeros(5))  # the parent's pool is running
-    ctx = multiprocessing.get_context("fork")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # fork with threads: the child uses none of them
-        proc = ctx.Process(target=_step_in_child, args=(eng,))
+        proc = multiprocessing.get_context("fork").Process(target=target, args=args)
         proc.start()
-    proc.join(timeout=120)
+    proc.join(timeout=timeout)
     if proc.is_alive():
         proc.kill()
-    assert proc.exitcode == 0
+        return None
+    return proc.exitcode
 
 
-def _step_in_child(eng):
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork on this platform")
+def test_a_child_forked_while_another_thread_steps_steps_and_replays():
+    """The child of a fork made while another thread steps on the pool, after a replay (which once ran on GNU
+    OpenMP, which aborts a forked child), steps and replays on its own pool."""
+    import threading
+
+    eng, other = _stepping_engines()
+    replay_many([RUNS[0], RUNS[1]])
+    stop = threading.Event()
+
+    def drive():
+        k = 0
+        while not stop.is_set():
+            other.step(_commands(k, 5))
+            k += 1
+    driver = threading.Thread(target=drive, daemon=True)
+    driver.start()
+    try:
+        codes = [_fork(_step_and_replay_in_child, eng) for _ in range(3)]
+    finally:
+        stop.set()
+        driver.join()
+    assert codes == [0, 0, 0]
+
+
+def _step_and_replay_in_child(eng):
     from adrc_mj.mount import engine as E
 
     for k in range(50):
         eng.step(_commands(k, 5))
-    assert E.POOL.size() == len(_pool_threads()) == E.numba.get_num_threads() - 1
+    (short,) = replay_many([dict(RUNS[0], overrides={"T": 0.3, "t_from": 0.0})])
+    assert short.status == "ok" and E.POOL.size() == len(_pool_threads()) == E.numba.config.NUMBA_NUM_THREADS - 1
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork on this platform")
+def test_a_fork_during_another_threads_compile_gives_a_child_that_compiles():
+    import threading
+
+    from numba.core.compiler_lock import global_compiler_lock
+
+    held = threading.Event()
+
+    def compiling():  # what a thread compiling a function does: hold numba's lock a while
+        with global_compiler_lock:
+            held.set()
+            threading.Event().wait(1.0)
+    thread = threading.Thread(target=compiling)
+    thread.start()
+    held.wait()
+    try:
+        assert _fork(_compile_in_child, timeout=60) == 0
+    finally:
+        thread.join()
+
+
+def _compile_in_child():
+    import numba
+
+    assert numba.njit(lambda x: x + 1)(1) == 2  # a function the parent never compiled

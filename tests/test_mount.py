@@ -10,7 +10,7 @@ import pytest
 
 from adrc_mj.core.friction import LuGreParams
 from adrc_mj.mount.model import (ELEVATION_FRICTION, ENCODER_QUANTUM, DisturbanceParams, ElevationHold, EncoderParams,
-                                  Friction, MountParams, model_path)
+                                  TAU_I_MAX, Friction, MountParams, model_path)
 from adrc_mj.mount.plant import Mount
 
 QUIET = MountParams(friction_az=Friction(enabled=False), friction_el=Friction(enabled=False),
@@ -202,6 +202,7 @@ def test_the_mount_file_alone_also_loads():
 
 @pytest.mark.parametrize("make, word", [
     (lambda: MountParams(tau_i=-1e-4), "tau_i"),
+    (lambda: MountParams(tau_i=1e13), r"tau_i=10000000000000.0 is not allowed: .* <= 0.01"),  # no current loop: a frozen motor
     (lambda: MountParams(torque_limit=0.0), "torque_limit"),
     (lambda: DisturbanceParams(amplitude=-0.2), "amplitude"),
     (lambda: DisturbanceParams(omega=float("inf")), "omega"),
@@ -282,8 +283,9 @@ def test_reset_is_repeatable_and_takes_q0():
 
 
 # ----------------------------------------------------------------------------- actuation
-def test_current_lag_is_a_first_order_lag():
-    tau_i, u = 3e-4, 10.0
+@pytest.mark.parametrize("tau_i", [3e-4, TAU_I_MAX])  # the estimated loop, and the slowest allowed
+def test_current_lag_is_a_first_order_lag(tau_i):
+    u = 10.0
     mt = Mount(replace(QUIET, tau_i=tau_i))
     mt.reset()
     Ts = mt.Ts

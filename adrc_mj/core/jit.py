@@ -9,15 +9,19 @@ every module whose names the compiled code reads.
 
 The cache lies where numba would put it (``NUMBA_CACHE_DIR``, else the package's ``__pycache__`` folders, else the
 user's cache folder); only the stamp it is checked against differs.
+
+A fork waits for a compile in flight in another thread, so that the child does not inherit numba's compiler lock
+held by a thread it does not have.
 """
 from __future__ import annotations
 
 import functools
 import hashlib
+import os
 from pathlib import Path
 
 import numba
-from numba.core import caching
+from numba.core import caching, compiler_lock
 
 __all__ = ["COMPILED", "jit", "stamp"]
 
@@ -60,7 +64,15 @@ def _register() -> None:
         impl._locator_classes[:0] = [type(f"Stamped{b.__name__.lstrip('_')}", (_Stamped, b), {}) for b in bases]
 
 
+def _fork_waits_for_the_compiler() -> None:
+    # A fork while another thread compiles would leave the child numba's compiler lock, held by a thread the child
+    # does not have: its first compile would wait for ever. The fork waits for the compile in flight instead.
+    lock = compiler_lock.global_compiler_lock
+    os.register_at_fork(before=lock.acquire, after_in_parent=lock.release, after_in_child=lock.release)
+
+
 _register()
+_fork_waits_for_the_compiler()
 
 #: ``numba.njit`` with the package's cache and without the GIL (the worker pool's threads run compiled code)
 jit = numba.njit(cache=True, nogil=True)

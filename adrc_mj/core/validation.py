@@ -29,9 +29,9 @@ def check_number(name: str, value, low: float = -math.inf, high: float = math.in
     (``allow_inf``: +inf also passes, meaning "off"), ``>= low`` (``> low`` if ``strict``) and ``<= high``;
     with ``integer`` its value must be whole (``5.0`` passes as 5).
     """
-    bound = f"> {low:g}" if strict else (f">= {low:g}" if low > -math.inf else "")
+    bound = f"> {_num(low)}" if strict else (f">= {_num(low)}" if low > -math.inf else "")
     if high < math.inf:
-        bound += (" and " if bound else "") + f"<= {high:g}"
+        bound += (" and " if bound else "") + f"<= {_num(high)}"
     want = ("an integer" if integer else "a finite number" + (" (or inf: off)" if allow_inf else "")) + \
         (f" {bound}" if bound else "")
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -43,6 +43,11 @@ def check_number(name: str, value, low: float = -math.inf, high: float = math.in
     if not (finite and in_range) or (integer and not number.is_integer()):
         raise ValueError(f"{name}={value!r} is not allowed: it must be {want}")
     return int(number) if integer else number
+
+
+def _num(x: float) -> str:
+    """A bound as a reader wants it: 1048576 as 1,048,576, 0.01 as 0.01."""
+    return f"{int(x):,}" if float(x).is_integer() and 1e4 <= abs(x) < 1e15 else f"{x:g}"
 
 
 def check(obj, name: str, low: float = -math.inf, high: float = math.inf, *, strict: bool = False,

@@ -403,7 +403,8 @@ def sweep(runs: list[Run], out, backend: str = "local", address: str | None = No
         todo = [r for r in runs if r.key not in have]
         if todo:
             with parallel_backend(backend, address, n_jobs), \
-                    tqdm(total=len(runs), initial=len(runs) - len(todo), disable=not progress, unit="run") as bar:
+                    tqdm(total=len(runs), initial=len(runs) - len(todo), disable=None if progress else True,
+                         unit="run") as bar:
                 for row in _results(todo, backend):
                     _append(fh, path, row)
                     done += 1

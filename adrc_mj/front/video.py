@@ -187,7 +187,7 @@ def render_video(out, observer: str = "reso", omega_o: float | None = None, seco
         try:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=n_frames, unit="frame", desc=f"rendering {path.name}", leave=False)
+            bar = tqdm(total=n_frames, unit="frame", desc=f"rendering {path.name}", leave=False, disable=None)
         except ImportError:  # tqdm missing: no bar
             bar = None
     frames = iter_frames(observer, omega_o, seconds, fps, size, camera, exaggerate, overrides, seed, quality,

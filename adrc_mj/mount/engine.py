@@ -10,10 +10,11 @@ the encoder, runs each simulation's own observer ``x+ = Ad x + Bd [y, u]`` and e
 costs; full traces are kept only when asked for. Each simulation runs on its own ``MjData`` and on one thread at a
 time, so a batch gives every simulation bit for bit what it gets alone, on any number of threads.
 
-Threads: ``run`` (whole runs, chunks of :data:`CHUNK` periods) spreads the simulations over ``numba.prange``.
-``step`` (one period, what the vector env calls) and a batched policy's step are too short for that (a period of 64
-simulations takes about 0.17 ms): they share their work between the caller's thread and the process's worker pool
-(:mod:`adrc_mj.mount.pool`, :data:`POOL`), each thread a contiguous share of the simulations or controllers.
+Threads: every job, ``run``'s chunk of :data:`CHUNK` periods of whole runs, ``step``'s one period (what the vector
+env calls, about 0.17 ms for 64 simulations) and a batched policy's step, is shared between the caller's thread and
+the process's worker pool (:mod:`adrc_mj.mount.pool`, :data:`POOL`), each thread a share of the simulations or
+controllers. numba's own parallel threads (OpenMP) are not used: they took longer to wake than a short job saved,
+and GNU OpenMP aborts a forked child that uses them ("fork() called from a process already using GNU OpenMP").
 
 Why not ``mujoco.batch``: LuGre must act between the substeps, so a batch driven from Python pays a ``Batch.step``
 call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; calling ``mj_step``
@@ -30,8 +31,9 @@ the per-simulation code reads like the paper's loop.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
-import os
+import threading
 import warnings
 
 import mujoco
@@ -41,6 +43,7 @@ import numpy as np
 from adrc_mj.core.friction import lugre_update
 from adrc_mj.core.jit import jit
 from adrc_mj.core.metrics import ARCSEC
+from adrc_mj.core.validation import check_budget
 from adrc_mj.mount import pool
 from adrc_mj.mount.capi import (A_CTRL, A_DATA, A_MODEL, A_QFRC, A_QPOS, A_QVEL, NA, NWARN, addresses, f64, mj_step,
                                 void, warnings_raised)
@@ -53,9 +56,6 @@ __all__ = ["OK", "DIVERGED", "FAILED", "MountEngine", "ControllerRows", "Simulat
 class SimulationFailed(RuntimeError):
     """MuJoCo warned (a bad position, velocity or acceleration) and reset a simulation: its run is void."""
 
-# OpenMP's default spin-wait burns the core a waiting thread holds, and with the other core busy (a shared
-# machine) one parallel region then takes milliseconds: 6-8 ms against 0.35 ms passive, measured here
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 #: control periods per compiled call: the noise refill, Ctrl-C and the warning checks happen between calls
 CHUNK = 1000
@@ -84,8 +84,8 @@ def _lag_segment(lag, v, dt, tau_i):
         return lag, 0.0
     if tau_i <= 0.0:
         return v, v * dt
-    a = math.exp(-dt / tau_i)
-    return v + (lag - v) * a, v * dt + (lag - v) * tau_i * (1.0 - a)
+    e = math.expm1(-dt / tau_i)  # exp(-dt / tau_i) - 1, exact where dt / tau_i is far below 1 (a slow loop)
+    return lag + (lag - v) * e, v * dt - (lag - v) * tau_i * e
 
 
 @jit
@@ -244,24 +244,22 @@ def _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end):
         _record(R, S, i, k, cmd, f_hat, ed_hat, h_hat)
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _closed_loop_par(P, S, A, I, noise, C, X, OM, W, R, k_end):
-    for i in numba.prange(P.shape[0]):
-        _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
-
-
 @jit
-def _closed_loop_ser(P, S, A, I, noise, C, X, OM, W, R, k_end):
-    for i in range(P.shape[0]):
+def _run_items(P, S, A, I, noise, C, X, OM, W, R, k_end, lo, hi):
+    for i in range(lo, hi):
         _closed_loop_sim(P, S, A, I, noise, C, X, OM, W, R, i, k_end)
 
 
 # Jobs for the worker pool (:mod:`adrc_mj.mount.pool`): the caller writes the addresses of its arrays (all C-contiguous)
-# into the pool's job table, and every thread rebuilds them from there. A period of the plant, or a step of the
-# batched policy; the slots of the table after its kind, item count and chunk size:
-_PLANT, _POLICY = 0, 1
+# into the pool's job table, and every thread rebuilds them from there. A period of the plant, a step of the
+# batched policy, or a chunk of periods of closed-loop runs; the slots of the table after its kind, item count and
+# chunk size:
+_PLANT, _POLICY, _RUN = 0, 1, 2
 (_J_P, _J_S, _J_A, _J_I, _J_NOISE, _J_NOISE_COLS, _J_CMD, _J_CMD_EL, _J_ACTIVE) = range(3, 12)
 (_J_C, _J_X, _J_M, _J_OM, _J_W, _J_OBS, _J_OBS_COLS, _J_KNOWN, _J_LIMITS, _J_OUT) = range(3, 13)
+(_J_RC, _J_RX, _J_RM, _J_ROM, _J_RW, _J_R, _J_R_LEN, _J_K_END) = range(12, 20)  # after the plant's arrays
+if max(_J_ACTIVE, _J_OUT, _J_K_END) >= pool.JOB:
+    raise RuntimeError(f"the engine's jobs need {max(_J_ACTIVE, _J_OUT, _J_K_END) + 1} slots; pool.JOB has {pool.JOB}")
 #: the fewest controllers in one chunk of a policy step: one takes about 0.13 us; two threads took 5.9 us a call for
 #: 64 in chunks of 8, 6.6 in chunks of 16 and 6.8 in chunks of 32, against 8.8 us alone (best of 15 rounds)
 _POLICY_CHUNK = 8
@@ -313,6 +311,13 @@ def _work(ctl, job, t):
                          numba.carray(void(job[_J_I]), (NI,), np.int64),
                          _f64s(job, _J_NOISE, (n, job[_J_NOISE_COLS])), _f64s(job, _J_CMD, (n,)),
                          _f64s(job, _J_CMD_EL, (n,)), _bools(job, _J_ACTIVE, n), lo, hi)
+        elif job[0] == _RUN:
+            m = job[_J_RM]
+            _run_items(_f64s(job, _J_P, (n, NP)), _f64s(job, _J_S, (n, NS)),
+                       numba.carray(void(job[_J_A]), (n, NA), np.uintp), numba.carray(void(job[_J_I]), (NI,), np.int64),
+                       _f64s(job, _J_NOISE, (n, job[_J_NOISE_COLS])), _f64s(job, _J_RC, (n, NC)),
+                       _f64s(job, _J_RX, (n, m)), _f64s(job, _J_ROM, (n, m + 3, m + 2)), _f64s(job, _J_RW, (n, m + 3)),
+                       _f64s(job, _J_R, (n, len(SIGNALS), job[_J_R_LEN])), job[_J_K_END], lo, hi)
         else:
             m = job[_J_M]
             _policy_items(_f64s(job, _J_C, (n, NC)), _f64s(job, _J_X, (n, m)), _f64s(job, _J_OM, (n, m + 3, m + 2)),
@@ -386,6 +391,22 @@ def _plant(ctl, job, workers, P, S, A, I, noise, active, cmd, cmd_el, mask):
 
 
 @jit
+def _run(ctl, job, workers, P, S, A, I, noise, C, X, OM, W, R, k_end):
+    """Every simulation under its controller until period ``k_end`` or until it stops, a simulation a chunk, on the
+    pool when it has workers and is free."""
+    n = P.shape[0]
+    chunks = _open(ctl, job, _RUN, n, workers, 1)
+    if chunks:
+        job[_J_P], job[_J_S], job[_J_A], job[_J_I] = P.ctypes.data, S.ctypes.data, A.ctypes.data, I.ctypes.data
+        job[_J_NOISE], job[_J_NOISE_COLS] = noise.ctypes.data, noise.shape[1]
+        job[_J_RC], job[_J_RX], job[_J_RM], job[_J_ROM] = C.ctypes.data, X.ctypes.data, X.shape[1], OM.ctypes.data
+        job[_J_RW], job[_J_R], job[_J_R_LEN], job[_J_K_END] = W.ctypes.data, R.ctypes.data, R.shape[2], k_end
+        _share(ctl, job, chunks, workers)
+    else:
+        _run_items(P, S, A, I, noise, C, X, OM, W, R, k_end, 0, n)
+
+
+@jit
 def _policy(ctl, job, workers, C, X, OM, W, obs, known, limits, out):
     """The batched ADRCPolicy: feed each observer the applied torque of the last period, then eq. (3), as a
     fraction of each controller's torque limit. Returns -1; or i if observation i is not finite (then nothing is
@@ -422,8 +443,20 @@ def _readout(S, Ts, out):
 
 
 # ---------------------------------------------------------------------------------------------- Python side
-def _parallel(n: int) -> bool:
-    return n >= 2 and numba.get_num_threads() > 1
+def check_memory(n: int, models: int, record: int = 0) -> float:
+    """Refuse, before anything is allocated, an engine of ``n`` simulations on ``models`` models of its own,
+    recording ``record`` periods, whose memory is beyond ``ADRC_MJ_MAX_MEMORY``
+    (:func:`adrc_mj.core.validation.check_budget`); returns the estimate in bytes."""
+    base = _compiled()
+    per_model = base.nbuffer + base.narena  # the model, and the arena of each simulation's MjData
+    per_sim = base.narena + _data_bytes() + 8 * (NP + NS + NA + CHUNK + 2 + len(SIGNALS) * record)
+    what = f"{n:,} mount simulations on {models:,} model(s)" + (f", recording {record:,} periods" if record else "")
+    return check_budget(what, n, per_sim + models * per_model / n)
+
+
+@functools.cache
+def _data_bytes() -> int:
+    return mujoco.MjData(_compiled()).nbuffer
 
 
 class MountEngine:
@@ -447,6 +480,7 @@ class MountEngine:
         n = len(self.scenarios)
         if n == 0:
             raise ValueError("a MountEngine needs at least one scenario")
+        check_memory(n, 1 if model is not None else len({s.mount.axis for s in self.scenarios}), int(record))
         if model is None:  # a model of this engine's own per axis, shared by its simulations (they only read it)
             own = {}
             for s in self.scenarios:
@@ -579,8 +613,7 @@ class MountEngine:
         cmd = np.ascontiguousarray(cmd, dtype=np.float64).reshape(self.n)
         cmd_el = self._no_el if cmd_el is None else np.ascontiguousarray(cmd_el, dtype=np.float64).reshape(self.n)
         mask = self._all if mask is None else np.ascontiguousarray(mask, dtype=np.bool_).reshape(self.n)
-        workers = POOL.size()
-        while (r := _plant(POOL.ctl, POOL.job, workers, self.P, self.S, self.A, self.I, self.noise, self._active,
+        while (r := _plant(POOL.ctl, POOL.job, workers(), self.P, self.S, self.A, self.I, self.noise, self._active,
                            cmd, cmd_el, mask)) < 0:
             self._refill(-1 - r, 1)
         if r:
@@ -596,7 +629,6 @@ class MountEngine:
         if len(ctrl.C) != self.n:
             raise ValueError(f"{len(ctrl.C)} controllers for {self.n} simulations")
         k_end = int(self.S[:, S_K].min()) + int(periods)
-        loop = _closed_loop_par if _parallel(self.n) else _closed_loop_ser
         while True:
             running = self.S[:, S_STATUS] == OK
             if not running.any():
@@ -608,7 +640,8 @@ class MountEngine:
             for i in np.flatnonzero((self._noise_std > 0) & running):
                 self._refill(i, k_next - int(self.S[i, S_K]))
             done = self.S[:, S_K].sum()
-            loop(self.P, self.S, self.A, self.I, self.noise, ctrl.C, ctrl.X, ctrl.OM, ctrl.W, self.R, float(k_next))
+            _run(POOL.ctl, POOL.job, workers(), self.P, self.S, self.A, self.I, self.noise, ctrl.C, ctrl.X, ctrl.OM,
+                 ctrl.W, self.R, k_next)
             if self.S[:, S_K].sum() == done and np.array_equal(self.S[:, S_STATUS] == OK, running):  # never a hang
                 raise RuntimeError(f"the engine made no progress past period {k_now}")
             failed = np.flatnonzero(running & (self.S[:, S_STATUS] == FAILED))
@@ -645,7 +678,7 @@ def policy_step(ctrl: ControllerRows, obs: np.ndarray, applied_known: np.ndarray
                 out: np.ndarray) -> int:
     """A batch of ADR controllers: torque commands for observations ``obs`` (N, >= 5) into ``out``, as fractions
     of ``limits``; see ``_policy`` for the returned code."""
-    return _policy(POOL.ctl, POOL.job, POOL.size(), ctrl.C, ctrl.X, ctrl.OM, ctrl.W, obs, applied_known, limits, out)
+    return _policy(POOL.ctl, POOL.job, workers(), ctrl.C, ctrl.X, ctrl.OM, ctrl.W, obs, applied_known, limits, out)
 
 
 def policy_update(ctrl: ControllerRows, i: int, tau_applied: float) -> None:
@@ -664,19 +697,26 @@ def _thread_count(nthread) -> int:
 
 
 def set_threads(nthread: int | None) -> None:
-    """Threads of the process's compiled loops, the worker pool's included (None: one per core)."""
-    nthread = _thread_count(nthread)
-    numba.set_num_threads(nthread)
-    POOL.resize(nthread - 1)
+    """The threads of the process's compiled jobs, the caller's and the worker pool's (None: one per core)."""
+    POOL.resize(_thread_count(nthread) - 1)
+
+
+_LIMIT = threading.local()  # this thread's cap on the threads of its jobs (threads())
+
+
+def workers() -> int:
+    """How many of the pool's workers this thread's next job may use."""
+    cap = getattr(_LIMIT, "threads", None)
+    return POOL.size() if cap is None else min(POOL.size(), cap - 1)
 
 
 @contextlib.contextmanager
 def threads(nthread: int | None):
-    """``run``'s threads (``numba.prange``) for one block, restored after it (None: one per core); the worker pool
-    stays as it is, so that one call's thread count does not outlive it."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(_thread_count(nthread))
+    """At most ``nthread`` threads (the caller's and the pool's) for this thread's jobs in the block (None: all);
+    the pool stays as it is, so that one call's thread count does not outlive it, nor reach another thread."""
+    before = getattr(_LIMIT, "threads", None)
+    _LIMIT.threads = None if nthread is None else _thread_count(nthread)
     try:
         yield
     finally:
-        numba.set_num_threads(before)
+        _LIMIT.threads = before

@@ -31,12 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
+from adrc_mj.core.backends import BACKENDS
 from adrc_mj.core.metrics import amplitude_spectrum
 from adrc_mj.core.observers import OBSERVERS, parse_name
 from adrc_mj.core.overrides import with_overrides
 from adrc_mj.core.paper import paper_row
-from adrc_mj.core.validation import check_number
-from adrc_mj.mount.replay import replay_chunks, replay_many
+from adrc_mj.core.validation import check_number, check_time
+from adrc_mj.mount.replay import SECONDS_PER_PERIOD, replay_chunks, replay_many
 from adrc_mj.mount.scenario import ESTIMATED, MountScenario
 
 @dataclass(frozen=True)
@@ -174,20 +175,29 @@ class Problem:
     def __init__(self, fit=OBSERVERS, free=None, fixed: dict | None = None, targets: dict | None = None,
                  T: float = FIT_T, qualitative: bool = True, use_prior: bool = True, log=None, nthread=None,
                  backend: str = "local"):
-        self.fit = list(fit)
+        self.fit = _names("fit", fit, "observer names")
         for o in self.fit:
             parse_name(o)
             if o not in OBSERVERS:
                 raise ValueError(f"--fit observer {o!r} is not allowed: one of Table 3's {', '.join(OBSERVERS)}")
         if not self.fit:
             raise ValueError("--fit is empty: name at least one of Table 3's observers")
-        self.free = list(UNKNOWNS) if free is None else list(free)
+        self.free = list(UNKNOWNS) if free is None else _names("free", free, "unknowns")
         bad = [n for n in self.free if n not in UNKNOWNS]
-        if bad:
-            raise ValueError(f"unknown parameter(s) {bad}: known {', '.join(UNKNOWNS)}")
+        if bad or not self.free:
+            raise ValueError(f"unknown parameter(s) {bad}: known {', '.join(UNKNOWNS)}" if bad else
+                             f"--free is empty: name at least one of {', '.join(UNKNOWNS)}")
         self.fixed = MountUnknowns(**(fixed or {}))
         self.targets = targets if targets is not None else paper_targets(self.fit)
-        self.T, self.nthread, self.backend = float(T), nthread, backend
+        for o in self.fit:
+            row = self.targets.get(o) if isinstance(self.targets, dict) else None
+            if not isinstance(row, dict) or not all(isinstance(row.get(k), (int, float)) and row[k] > 0
+                                                    for k in ("omega_o", "J_e", "J_u")):
+                raise ValueError(f"targets must give omega_o, J_e and J_u > 0 for every fitted observer; "
+                                 f"{o!r} has {row!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r} is not allowed: one of {', '.join(BACKENDS)}")
+        self.T, self.nthread, self.backend = check_number("T", T, 0, strict=True), nthread, backend
         self.qualitative = qualitative and "am-reso" in self.fit
         self.use_prior = bool(use_prior)
         u = [UNKNOWNS[n] for n in self.free]
@@ -264,6 +274,9 @@ class Problem:
         """Rows (residuals, loss, costs) for the parameter vectors ``X`` (one per row), one batch of replays for
         those not yet known."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
+        if X.ndim != 2 or X.shape[1] != len(self.free) or not np.isfinite(X).all():
+            raise ValueError(f"parameter vectors of shape {X.shape} are not allowed: finite rows of "
+                             f"{len(self.free)} values ({', '.join(self.free)})")
         keys = [tuple(float(v) for v in x) for x in X]
         todo = [k for k in dict.fromkeys(keys) if k not in self.cache]
         if todo:
@@ -340,6 +353,17 @@ class Problem:
         return (r[1:] - r[0]).T / h
 
 
+def _names(what: str, names, kind: str) -> list[str]:
+    """``names`` as a list, each once: a string would be its letters, a name twice one parameter fitted twice."""
+    if isinstance(names, str) or not hasattr(names, "__iter__"):
+        raise ValueError(f"{what}={names!r} is not allowed: a list of {kind}")
+    names = [str(n) for n in names]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"--{what} names {', '.join(twice)} more than once: each at most once")
+    return names
+
+
 def _is_json(line: str) -> bool:
     try:
         json.loads(line)
@@ -350,14 +374,24 @@ def _is_json(line: str) -> bool:
 
 def identify(problem: Problem, maxiter: int = 30, popsize: int = 3, seed: int = 0, starts: int = 2,
              polish_nfev: int = 6, progress: bool = True) -> dict:
-    """Run the identification; returns the report (see :func:`report`)."""
+    """Run the identification; returns the report (see :func:`report`). A search whose replays would run past
+    the time limit (:func:`adrc_mj.core.validation.check_time`) is refused before it starts."""
     from scipy.optimize import differential_evolution, least_squares
 
+    maxiter = check_number("maxiter", maxiter, 0, integer=True)
+    popsize = check_number("popsize", popsize, 1, integer=True)
+    starts = check_number("starts", starts, 0, integer=True)
+    polish_nfev = check_number("polish_nfev", polish_nfev, 1, integer=True)
+    n = len(problem.free)
+    evaluations = (maxiter + 1) * max(popsize * n, 5) + starts * polish_nfev * (n + 1)
+    periods = len(problem.runs(problem.unknowns(problem.x0))) * round(problem.T / ESTIMATED.mount.Ts)
+    check_time(f"identify with maxiter={maxiter}, popsize={popsize} (about {evaluations:,} evaluations of "
+               f"{periods:,} control periods)", evaluations * periods, SECONDS_PER_PERIOD)
     t0 = time.perf_counter()
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=maxiter + 1 + starts, desc="identify", unit="gen")
+        bar = tqdm(total=maxiter + 1 + starts, desc="identify", unit="gen", disable=None)
 
     def loss(X):  # differential_evolution's vectorised form: parameters down the rows
         return np.array([row["loss"] for row in problem.evaluate(np.asarray(X).T)])

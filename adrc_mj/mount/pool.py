@@ -85,7 +85,7 @@ usleep = types.ExternalFunction("usleep", types.int32(types.uint32))
 #: the job number, the number of shares, the chunks done, the stop word and the busy word; the job table's length
 MAX_THREADS = 64
 SEQ, SHARES, DONE, STOP, BUSY = (8 * (MAX_THREADS + k) for k in range(5))
-_CTL, JOB = 8 * (MAX_THREADS + 5), 16
+_CTL, JOB = 8 * (MAX_THREADS + 5), 24
 #: an idle worker calls sched_yield this many times (about 5 ms here: a vector env's steps come closer than that),
 #: then sleeps 10 ms at a time (no caller waits for a sleeping worker: it takes the job itself)
 SPINS, NAP_US = 20000, 10000
@@ -207,7 +207,7 @@ class Pool:
     def size(self) -> int:
         """The number of workers, started on the first call."""
         if self.workers is None:
-            self.resize(numba.get_num_threads() - 1)
+            self.resize(numba.config.NUMBA_NUM_THREADS - 1)
         return self.workers
 
     def resize(self, workers: int) -> None:

@@ -96,8 +96,8 @@ def _check_run(run, k: int) -> dict:
     return out
 
 
-def replay_many(runs, nthread: int | None = None, record: bool = False, scenario="mount", progress=None,
-                allow_large: bool = False) -> list[ReplayResult]:
+def replay_many(runs, nthread: int | None = None, record: bool = False, scenario="mount",
+                progress=None) -> list[ReplayResult]:
     """Replay every run of ``runs`` (dicts with ``observer``, ``omega_o``, optional ``overrides``, the mount's
     dotted keys, ``seed``, ``scenario``, a name or :class:`MountScenario` in place of the ``scenario`` argument,
     and ``record``, a trace for this run alone) as one compiled batch on ``nthread`` threads (None: one per core);
@@ -105,45 +105,37 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
 
     A run whose observer is unstable has status ``unstable``; one that loses the reference, ``diverged``; one that
     MuJoCo reset, ``failed``: their ``costs`` are None. ``progress(n)`` is called with the control periods done.
-    A request beyond the time or memory limits (:mod:`adrc_mj.core.validation`) is refused before it starts unless
-    ``allow_large``.
+    A request beyond the time or memory limits (:mod:`adrc_mj.core.validation`: ``ADRC_MJ_MAX_SECONDS``,
+    ``ADRC_MJ_MAX_MEMORY``) is refused before anything is built.
     """
-    if isinstance(runs, dict):
-        raise ValueError("runs must be a list of dicts, got one dict: wrap it in a list")
+    if isinstance(runs, dict) or not hasattr(runs, "__len__"):
+        raise ValueError("runs must be a list of dicts" + (", got one dict: wrap it in a list"
+                                                            if isinstance(runs, dict) else f", got {runs!r}"))
+    engine.check_memory(len(runs), 1)  # a million runs is refused here, not after a million policies
     runs = [_check_run(r, k) for k, r in enumerate(runs)]
+    scenarios = [replay_scenario(run.get("scenario", scenario), run["overrides"]) for run in runs]
+    traces = [bool(record or run.get("record")) for run in runs]
+    periods = [int(round(scn.T / scn.mount.Ts)) for scn in scenarios]
+    check_time("the replay request (T / Ts summed over the runs)", sum(periods), SECONDS_PER_PERIOD)
+    check_budget("the replays' traces", sum(n for n, tr in zip(periods, traces) if tr), len(SIGNALS) * 8)
     results: list[ReplayResult | None] = [None] * len(runs)
     groups: dict = {}  # one batch per (Ts, periods, trace): the engine steps its simulations in lockstep
-    for k, run in enumerate(runs):
-        scn = replay_scenario(run.get("scenario", scenario), run["overrides"])
+    for k, (run, scn) in enumerate(zip(runs, scenarios)):
         try:
             policy = ADRCPolicy.for_scenario(scn, run["observer"], run["omega_o"])
         except Unstable as err:
             results[k] = ReplayResult(run, "unstable", error=str(err))
             continue
-        periods = int(round(scn.T / scn.mount.Ts))
-        trace = bool(record or run.get("record"))
-        groups.setdefault((scn.mount.Ts, periods, trace), []).append((k, scn, policy))
-    _check_size(groups, allow_large)
+        groups.setdefault((scn.mount.Ts, periods[k], traces[k]), []).append((k, scn, policy))
     with engine.threads(nthread):
-        for (Ts, periods, trace), members in groups.items():
-            eng = engine.MountEngine([scn for _, scn, _ in members], record=periods if trace else 0)
+        for (Ts, n, trace), members in groups.items():
+            eng = engine.MountEngine([scn for _, scn, _ in members], record=n if trace else 0)
             eng.reset(seeds=[noise_seed(runs[k]["seed"]) for k, _, _ in members])
-            eng.run(ADRCPolicy.stack([p for _, _, p in members]).rows, periods, progress)
-            t = np.arange(1, periods + 1) * Ts
+            eng.run(ADRCPolicy.stack([p for _, _, p in members]).rows, n, progress)
+            t = np.arange(1, n + 1) * Ts
             for i, (k, _, _) in enumerate(members):
                 results[k] = _result(eng, i, runs[k], t if trace else None)
     return results
-
-
-def _check_size(groups: dict, allow_large: bool) -> None:
-    """Refuse, before anything runs, a request beyond the time or memory limits of :mod:`adrc_mj.core.validation`
-    (``ADRC_MJ_MAX_SECONDS``, ``ADRC_MJ_MAX_MEMORY``), unless ``allow_large``."""
-    if allow_large:
-        return
-    periods = sum(len(m) * n for (_, n, _), m in groups.items())
-    check_time("the replay request (T / Ts summed over the runs)", periods, SECONDS_PER_PERIOD)
-    check_budget("the replays' traces", sum(len(m) * n for (_, n, tr), m in groups.items() if tr),
-                 len(SIGNALS) * 8)
 
 
 def _result(eng, i: int, run: dict, t) -> ReplayResult:
