@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from adrc_mj.study import linear
-from adrc_mj.core.observers import Unstable, make_observer, parse_name
+from adrc_mj.core.observers import Unstable, check_omega, make_observer, parse_name
 from adrc_mj.core.paper import paper_omega
 from adrc_mj.mount.scenario import MountScenario
 from adrc_mj.scenarios import get_scenario
@@ -71,13 +71,13 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
     ``seeds`` (a sequence) runs a Monte Carlo batch: signals then have one column per seed, costs are arrays.
     ``trace=False`` skips a linear scenario's time histories, for callers that need only the costs.
     """
-    from adrc_mj.core.validation import check_number, check_seed, check_seeds
+    from adrc_mj.core.validation import check_seed, check_seeds
 
     scn = get_scenario(scenario, overrides)
     parse_name(observer)
     if omega_o is None:
         omega_o = paper_omega(observer, scn.name)
-    omega_o = check_number("omega_o", omega_o, 0, strict=True)
+    omega_o = check_omega(omega_o)
     seeds = (check_seed(seed),) if seeds is None else check_seeds(seeds)
     cost_dt = None  # the mount's costs are sums over its control period
     if isinstance(scn, MountScenario):

@@ -9,7 +9,8 @@ from scipy.optimize import brentq, minimize_scalar
 
 from adrc_mj.study.expectation import expected_costs
 from adrc_mj.core.metrics import COSTS
-from adrc_mj.core.observers import Unstable
+from adrc_mj.core.observers import Unstable, check_omega
+from adrc_mj.core.validation import check_number
 from adrc_mj.simulation import simulate
 
 
@@ -41,9 +42,10 @@ def _cost(cost: str) -> str:
 
 
 def _check_bracket(bracket):
-    lo, hi = bracket
-    if not 0 < lo < hi:
-        raise ValueError(f"bracket={bracket!r} is not allowed: need 0 < low < high")
+    lo, hi = (check_omega(w, name) for w, name in zip(bracket, ("the bracket's low omega_o (--low)",
+                                                                "the bracket's high omega_o (--high)")))
+    if not lo < hi:
+        raise ValueError(f"bracket={bracket!r} is not allowed: need low < high")
     return lo, hi
 
 
@@ -55,8 +57,7 @@ def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: d
     for the first crossing and refines it by Brent's method on log omega_o. Raises ValueError when no omega_o
     in the bracket reaches the target. ``progress``: see :func:`evaluator`.
     """
-    if not target > 0:
-        raise ValueError(f"target {cost}={target!r} is not allowed: it must be > 0")
+    target = check_number(f"target {cost}", target, 0, strict=True)
     lo, hi = _check_bracket(bracket)
     _cost(cost)
     costs = evaluator(observer, scenario, overrides, seeds, expected, progress)
@@ -98,8 +99,8 @@ def minimize(observer: str, scenario="sim-noisy", cost: str = "J_e", overrides: 
     ``progress``: see :func:`evaluator`.
     """
     lo, hi = _check_bracket(bracket)
-    if max_J_u is not None and not max_J_u > 0:
-        raise ValueError(f"max_J_u={max_J_u!r} is not allowed: it must be > 0")
+    if max_J_u is not None:
+        max_J_u = check_number("max_J_u", max_J_u, 0, strict=True)
     costs = evaluator(observer, scenario, overrides, seeds, expected, progress)
     _cost(cost)
 

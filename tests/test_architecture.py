@@ -86,12 +86,22 @@ def test_the_command_line_is_imported_by_nothing():
 
 
 def test_docs_source_layout_lists_every_module():
+    """docs/api.md's tree (a folder's files indented under it) lists every module of the package, and no other."""
     text = (ROOT.parent / "docs" / "api.md").read_text()
-    section = text.split("## Source layout", 1)[1].split("\n## ", 1)[0]
-    listed = set(re.findall(r"([a-z_]+/)?([a-z_]+\.py)", section))
-    files = {str(p.relative_to(ROOT)) for p in MODULES.values() if p.name != "__init__.py"}
-    missing = sorted(f for f in files if (f"{Path(f).parent}/" if "/" in f else "", Path(f).name) not in listed)
-    assert missing == []
+    tree = text.split("## Source layout", 1)[1].split("```", 2)[1]
+    listed, folders = set(), []
+    for line in tree.splitlines():
+        name = line.strip().split(" ")[0]
+        depth = (len(line) - len(line.lstrip())) // 2
+        folders = folders[:depth]
+        if name.endswith("/"):
+            folders.append(name)
+        elif name.endswith(".py") and folders and folders[0] == "adrc_mj/":
+            listed.add("".join(folders[1:]) + name)
+    files = {str(p.relative_to(ROOT)) for p in MODULES.values()
+             if p.name != "__init__.py" or p.parent == ROOT} - {"envs/__init__.py"}
+    files = {f for f in files if not f.startswith("envs/")}  # the top-level envs/ has its own line
+    assert sorted(files - listed) == [] and sorted(listed - files) == []
 
 
 def _top_level_names() -> dict[str, set[str]]:

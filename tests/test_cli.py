@@ -161,7 +161,7 @@ def test_version_names_the_package_and_mujoco(capsys):
 @pytest.mark.parametrize("command, shown", [
     ("video", ["(default: 10.0)", "(default: mount.mp4)", "fixed, track, both", "noise seed (default: 0)"]),
     ("plot-sweep", ["(default: figures)"]),
-    ("tune", ["(default: 0.01)", "(default: all six)", "am-reso"]),
+    ("tune", ["(default: the paper's 0.01)", "(default: all six)", "am-reso"]),
     ("table", ["(default: 20 for Table 2, else 1)", "1, 2, 3"]),
 ])
 def test_subcommand_help_gives_defaults_and_choices(capsys, command, shown):

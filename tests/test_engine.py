@@ -113,6 +113,20 @@ def test_native_vector_env_autoresets_next_step_and_seeds_like_sync():
     vec.close()
 
 
+def test_a_diverged_copy_of_the_vector_env_terminates_and_says_so():
+    vec = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    actions = np.zeros((3, 1))
+    actions[1] = 1.0  # full torque one way: copy 1 leaves the reference (|e| > 10x its amplitude) within 20 ms
+    for _ in range(200):
+        _, _, terminated, truncated, info = vec.step(actions)
+        if terminated.any():
+            break
+    assert terminated.tolist() == [False, True, False] and not truncated.any()
+    assert info["diverged"].tolist() == [False, True, False]
+    assert abs(info["e"][1]) > 10 * 2.89e-4 and abs(info["e"][0]) < 2.89e-4
+
+
 def test_the_vector_env_with_both_axes_is_the_single_env_with_both_axes():
     n = 3
     vec = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", both_axes=True)

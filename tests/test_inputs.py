@@ -149,15 +149,17 @@ def test_grids_beyond_the_memory_limit_are_refused_before_they_are_built():
 
 def test_a_grid_point_that_raises_is_a_row_and_the_sweep_completes(tmp_path):
     out = tmp_path / "s.jsonl"
-    runs = grid("sim-clean", ["eso3"], [100.0, 1e12], [0], {"T": "8", "controller.tau_max": ["1", "inf"]})
+    runs = grid("sim-clean", ["eso3"], [100.0, 1e8], [0], {"T": "8", "controller.tau_max": ["1", "inf"]})
     with np.errstate(all="ignore"):
         assert sweep(runs, out, n_jobs=1, progress=False) == {"done": 4, "skipped": 0}
     rows = {(r["omega_o"], r["overrides"]["controller.tau_max"]): r for r in read_rows(out)}
     assert rows[(100.0, math.inf)]["status"] == "ok"
     assert rows[(100.0, 1)]["status"] == "error"
     assert rows[(100.0, 1)]["error"].startswith("|tau| reaches") and "controller.tau_max=1" in rows[(100.0, 1)]["error"]
-    assert rows[(1e12, math.inf)]["status"] == "error"
-    assert rows[(1e12, math.inf)]["error"].startswith("simulation with eso3 diverged")
+    assert rows[(1e8, math.inf)]["status"] == "unstable"  # the poles at 1e8 rad/s, rounded, are not all stable
+    assert rows[(1e8, math.inf)]["error"].startswith("closed loop with eso3 is unstable")
+    with pytest.raises(ValueError, match=r"omega_o=1000000000000.0 is not allowed: .* <= 100,000,000"):
+        grid("sim-clean", ["eso3"], [1e12], [0])  # omega_o^n overflows beyond
     assert sweep(runs, out, n_jobs=1, progress=False) == {"done": 0, "skipped": 4}  # the rerun does not abort
 
 
@@ -248,15 +250,28 @@ def test_a_full_disk_is_a_clear_error_and_the_sweep_resumes(tmp_path):
     assert main(argv) == 0 and len(read_rows(out)) == 6
 
 
-def test_export_to_a_full_disk_or_a_folder_is_a_clear_error(tmp_path, capsys):
+def test_export_to_a_full_disk_or_a_folder_is_a_clear_error_and_keeps_the_old_export(tmp_path, capsys, monkeypatch):
+    import csv
+
     out = tmp_path / "s.jsonl"
     sweep(grid("sim-clean", ["eso3"], [100.0, 200.0], [0], SHORT), out, n_jobs=1, progress=False)
-    full = tmp_path / "full.csv"
-    full.symlink_to("/dev/full")
-    with pytest.raises(OSError, match=r"cannot write the export .*full.csv': No space left on device"):
-        export(read_rows(out), full)
-    assert main(["export", str(out), "--out", str(full)]) == 1
+    old = tmp_path / "old.csv"
+    export(read_rows(out), old)
+    before = old.read_bytes()
+
+    def full(self, rows):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(csv.DictWriter, "writerows", full)
+    with pytest.raises(OSError, match=r"cannot write the export .*old.csv': No space left on device"):
+        export(read_rows(out), old)
+    assert main(["export", str(out), "--out", str(old)]) == 1
     assert "No space left on device" in capsys.readouterr().err
+    assert old.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["old.csv", "s.jsonl"]
+    monkeypatch.undo()
+    device = tmp_path / "full.csv"
+    device.symlink_to("/dev/full")
+    assert main(["export", str(out), "--out", str(device)]) == 1
+    assert "full.csv' exists and is not a regular file" in capsys.readouterr().err
     (tmp_path / "d.csv").mkdir()
     assert main(["export", str(out), "--out", str(tmp_path / "d.csv")]) == 1
     assert "d.csv': that is a folder" in capsys.readouterr().err

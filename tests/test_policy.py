@@ -80,6 +80,20 @@ def test_call_order_and_bad_input_are_errors():
         ADRCPolicy("am-reso", 200.0, omega_r=46.9)  # inside AM RESO's unstable band
 
 
+def test_reset_of_some_controllers_clears_their_pending_measurement():
+    """After the vector env's autoreset, a controller that was reset must not feed its observer the torque of the
+    episode that ended: its first action is a fresh controller's."""
+    rng = np.random.default_rng(1)
+    obs = np.column_stack([rng.normal(0, 1e-5, (3, 2)), rng.normal(0, 1e-4, (3, 2)), rng.normal(0, 3, (3, 1))])
+    batch = ADRCPolicy("reso", 80.0, n=3)
+    for _ in range(5):
+        batch(obs)  # every controller now holds a measurement to correct its observer with
+    batch.reset([1])
+    first = batch(obs)
+    fresh = ADRCPolicy("reso", 80.0)(obs[1])
+    assert first[1] == fresh[0] and first[0] != first[1]
+
+
 def test_a_batch_refuses_bad_observations_and_names_the_controller_that_diverged():
     pol = ADRCPolicy("reso", 80.0, n=3)
     obs = np.zeros((3, 5))

@@ -26,7 +26,7 @@ def test_parse_omegas_lists_and_ranges():
     assert parse_omegas("10:30:3") == [10.0, 20.0, 30.0]
     assert parse_omegas("10:1000:3:log") == pytest.approx([10.0, 100.0, 1000.0])
     for bad, why in (("10:5", "START:STOP:N"), ("10:100:0", "N >= 1"), ("0:100:3", "START, STOP > 0"),
-                     ("80,-1", "-1 is not allowed"), ("", "empty"), ("a,b", "numbers"), ("1:2:3:cubic", "log")):
+                     ("80,-1", "-1.0 is not allowed"), ("", "empty"), ("a,b", "numbers"), ("1:2:3:cubic", "log")):
         with pytest.raises(ValueError, match=why):
             parse_omegas(bad)
 

@@ -4,9 +4,11 @@ its batches of replays (:func:`adrc_mj.mount.replay.replay_chunks`)."""
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import numbers
 import os
+import signal
 import socket
 import tempfile
 import threading
@@ -54,6 +56,20 @@ def dask_client(address: str, wait: float = 20.0):
     return _connect(lambda: Client(address, timeout=10), address, "Dask scheduler", wait)
 
 
+@contextlib.contextmanager
+def _children_ignore_sigint():
+    """Processes started in the block ignore SIGINT (an ignored signal stays ignored across exec, and Python then
+    installs no KeyboardInterrupt handler); the parent's Ctrl-C stops them in order instead."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def check_jobs(n_jobs, address: str | None = None) -> int | None:
     """``n_jobs`` as a number of workers (None: one per core): an integer >= 1, and here at most
     :data:`JOBS_PER_CORE` per core (a cluster at an address has its own workers)."""
@@ -79,8 +95,13 @@ def parallel_backend(backend: str, address: str | None = None, n_jobs: int | Non
     if backend == "local":
         if address:
             raise ValueError(f"--address {address!r} is for the dask and ray backends, not local")
-        with joblib.parallel_config(backend="loky", n_jobs=n_jobs or os.cpu_count()):
-            yield
+        try:
+            with joblib.parallel_config(backend="loky", n_jobs=n_jobs or os.cpu_count()):
+                yield
+        except BaseException:  # Ctrl-C, SIGTERM (as the CLI raises it), a failure: no worker outlives the sweep
+            from joblib.externals.loky import get_reusable_executor
+            get_reusable_executor().shutdown(wait=False, kill_workers=True)
+            raise
     elif backend == "dask":
         try:
             from dask.distributed import Client, LocalCluster
@@ -90,9 +111,11 @@ def parallel_backend(backend: str, address: str | None = None, n_jobs: int | Non
             if address:
                 client = stack.enter_context(dask_client(address))
             else:
-                cluster = stack.enter_context(LocalCluster(n_workers=n_jobs or os.cpu_count(), threads_per_worker=1,
-                                                           processes=True, host="127.0.0.1",
-                                                           dashboard_address=None))
+                with _children_ignore_sigint():  # Ctrl-C is the parent's to handle: no trace from each worker
+                    cluster = stack.enter_context(LocalCluster(n_workers=n_jobs or os.cpu_count(),
+                                                               threads_per_worker=1, processes=True,
+                                                               host="127.0.0.1", dashboard_address=None,
+                                                               silence_logs=logging.ERROR))
                 client = stack.enter_context(Client(cluster))
             with joblib.parallel_config(backend="dask", n_jobs=-1, wait_for_workers_timeout=30, client=client):
                 yield

@@ -13,12 +13,12 @@ def check_writable(folder) -> Path:
     """``folder``, made if missing, if a file can be written into it; else OSError naming it (checked before a
     long run, not after it)."""
     folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OSError(f"{str(folder)!r} is not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise OSError(f"cannot write into {str(folder)!r}: {err.strerror or err}") from None
-    if not folder.is_dir():
-        raise OSError(f"{str(folder)!r} is not a folder")
+        raise OSError(f"cannot make the folder {str(folder)!r}: {err.strerror or err}") from None
     if not os.access(folder, os.W_OK | os.X_OK):
         raise OSError(f"cannot write into {str(folder)!r}: permission denied")
     return folder

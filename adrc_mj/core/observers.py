@@ -46,6 +46,14 @@ RESO_ORDER = 5
 POLE_TOLERANCE = 0.1
 # Far beyond those orders a name is refused before its matrices are built (eso100000 would need 80 GB).
 MAX_ORDER = 20
+#: the highest bandwidth (rad/s) of any observer: the poles are placed within POLE_TOLERANCE up to 1e8, and
+#: omega_o^n overflows double precision long before 1e300
+OMEGA_MAX = 1e8
+
+
+def check_omega(value, name: str = "omega_o") -> float:
+    """An observer bandwidth (rad/s): a finite number in (0, :data:`OMEGA_MAX`], or ValueError naming it."""
+    return check_number(name, value, 0, OMEGA_MAX, strict=True)
 
 
 def error_model(n: int, omega_r: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,7 +251,7 @@ def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa
     or ``[am-]eso<n>`` for 2 <= n <= 20). ``omega_r`` is required by the resonant structures; ``kappa``
     overrides the AM design parameters (default :func:`paper_kappa`)."""
     am, resonant, n = parse_name(name)
-    omega_o = check_number("observer bandwidth omega_o", omega_o, 0, strict=True)
+    omega_o = check_omega(omega_o, "observer bandwidth omega_o")
     if resonant:
         if omega_r is None:
             raise ValueError(f"{name} needs a resonant frequency omega_r > 0; got omega_r=None")

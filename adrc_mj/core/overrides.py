@@ -10,7 +10,7 @@ import dataclasses
 import difflib
 from collections.abc import Mapping
 
-__all__ = ["with_overrides", "override_keys"]
+__all__ = ["with_overrides", "override_keys", "key_values"]
 
 #: how many known keys an unknown key's error suggests
 SUGGESTIONS = 3
@@ -103,3 +103,14 @@ def override_keys(scenario, prefix: str = "") -> list[str]:
         elif f.name != "name" and isinstance(value, (bool, int, float)):
             keys.append(prefix + f.name)
     return keys
+
+
+def key_values(scenario) -> dict:
+    """Each key of :func:`override_keys` with its value in ``scenario``."""
+    values = {}
+    for key in override_keys(scenario):
+        node = scenario
+        for part in key.split("."):
+            node = getattr(node, part)
+        values[key] = node
+    return values

@@ -6,7 +6,9 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 import warnings
 
 from adrc_mj.core.paper import TABLES, TARGET_JE
@@ -83,6 +85,19 @@ class _SearchProgress:
         if self.bar is not None:
             self.bar.close()
         self.bar = None
+
+
+def cmd_keys(args):
+    """Every dotted key of a scenario, with its value there."""
+    from adrc_mj.core.overrides import key_values
+    from adrc_mj.scenarios import get_scenario
+    values = key_values(get_scenario(args.scenario))
+    if args.json:
+        print(json.dumps(values, indent=1))
+        return
+    width = max(map(len, values))
+    for key, value in values.items():
+        print(f"{key:<{width}}  {value!r}")
 
 
 def cmd_simulate(args):
@@ -192,6 +207,13 @@ def cmd_tune(args):
     from adrc_mj.simulation import simulate
     from adrc_mj.tuning import AtBracketEdge, minimize, tune
     overrides = _overrides(args.set)
+    if args.minimize and args.target is not None:
+        raise ValueError(f"--target {args.target:g} is for the search of the omega_o that reaches a J_e; --minimize "
+                         f"{args.minimize} finds the least {args.minimize} instead: give one of the two")
+    if args.max_J_u is not None and not args.minimize:
+        raise ValueError(f"--max-J-u {args.max_J_u:g} bounds the control effort of --minimize's search: add "
+                         f"--minimize J_e (or another cost)")
+    target = TARGET_JE if args.target is None else args.target
     linear = not isinstance(get_scenario(args.scenario), MountScenario)
     seeds = _seeds(args.seeds)
     rows = []
@@ -207,7 +229,7 @@ def cmd_tune(args):
                 except AtBracketEdge as edge:  # a result for this observer, not a failure of the others
                     omega, status = edge.omega_o, str(edge)
             else:
-                omega = tune(obs, args.scenario, args.target, overrides, seeds, bracket=(args.low, args.high),
+                omega = tune(obs, args.scenario, target, overrides, seeds, bracket=(args.low, args.high),
                              progress=progress)
         finally:
             bar.close()
@@ -220,7 +242,7 @@ def cmd_tune(args):
         rows.append(row)
         if not args.json:
             what = f"minimises E[{args.minimize}]" if args.minimize and linear else \
-                f"minimises {args.minimize}" if args.minimize else f"gives {args.target:g}"
+                f"minimises {args.minimize}" if args.minimize else f"gives {target:g}"
             if status != "ok":
                 what = "is the bracket's edge, no interior minimum"
             print(f"{obs}: omega_o = {omega:.4f} {what} (" + ", ".join(
@@ -332,7 +354,31 @@ def _version():
     return f"adrc-mj {version('adrc-mj')} (MuJoCo {version('mujoco')}, gymnasium {version('gymnasium')})"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is, so that every ``with`` and ``finally`` on the way out cleans up as for
+    Ctrl-C: a partial output is removed, worker processes are stopped."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv=None):
+    """The command line; returns the exit status: 0, 1 (a file), 2 (a bad request), 130 (Ctrl-C), 143 (SIGTERM)."""
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    try:
+        return _main(argv)
+    except Terminated:
+        return 143
+    except KeyboardInterrupt:  # also while the parser or a command's modules load
+        return 130
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv):
     parser = argparse.ArgumentParser(prog="adrc-mj", description=__doc__, formatter_class=_Help)
     parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -353,6 +399,12 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0, help="the first noise seed")
     common(p)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("keys", help="every --set key of a scenario, with its value there")
+    p.add_argument("scenario", nargs="?", default="mount", choices=_SCENARIOS, metavar="SCENARIO",
+                   help="%(choices)s")
+    p.add_argument("--json", action="store_true", help="print a JSON object of keys to values")
+    p.set_defaults(func=cmd_keys)
 
     p = sub.add_parser("table", help="reproduce a table of the paper, ours beside the paper's")
     p.add_argument("number", type=int, choices=sorted(TABLES), help="the paper's table: %(choices)s")
@@ -393,7 +445,9 @@ def main(argv=None):
     p = sub.add_parser("tune", help="find the omega_o at which J_e reaches a target, or that minimises a cost")
     p.add_argument("--observer", default=None, help="O[,O...] (default: all six). " + _OBSERVER_HELP)
     p.add_argument("--scenario", default="sim-clean", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
-    p.add_argument("--target", type=float, default=TARGET_JE, help="the J_e to reach (the paper's): rad s on the linear plant, rad on the mount")
+    p.add_argument("--target", type=float, default=None,
+                   help=f"the J_e to reach: rad s on the linear plant, rad on the mount (default: the paper's "
+                        f"{TARGET_JE:g})")
     p.add_argument("--minimize", default=None, choices=["J_e", "J_u", "J_f", "J_f_true"],
                    help="find the omega_o that minimises this cost (its expectation on the linear scenarios)")
     p.add_argument("--max-J-u", dest="max_J_u", type=float, default=None,
@@ -471,11 +525,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         args.func(args)
-    except (ValueError, FloatingPointError, RuntimeError) as err:
+    except (ValueError, ArithmeticError, RuntimeError) as err:  # ArithmeticError: an overflow no check foresaw
         print(f"adrc-mj: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
     except BrokenPipeError:  # output piped into head & co.: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_hex  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from adrc_mj.core.files import atomic_path  # noqa: E402
+from adrc_mj.core.files import atomic_path, check_writable  # noqa: E402
 from adrc_mj.core.observers import OBSERVERS, parse_name  # noqa: E402
 
 # A hue per structure, solid for the Luenberger observer and dashed for its AM counterpart: the paper compares the
@@ -54,8 +54,8 @@ def _legend(fig, ax):
 def _finish(fig, path):
     if path is None:
         return fig
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     try:
+        check_writable(os.path.dirname(os.path.abspath(path)))
         with atomic_path(path) as part:  # Ctrl-C while saving leaves no partial PNG
             fig.savefig(part, dpi=120, format=os.path.splitext(path)[1][1:] or "png")
     finally:

@@ -27,8 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from adrc_mj.core.backends import check_jobs, parallel_backend
-from adrc_mj.core.observers import Unstable, parse_name
-from adrc_mj.core.validation import check_budget, check_number, check_seed
+from adrc_mj.core.files import atomic_path
+from adrc_mj.core.observers import Unstable, check_omega, parse_name
+from adrc_mj.core.validation import check_budget, check_seed
 from adrc_mj.mount.replay import MOUNT_BATCH, STATUSES
 from adrc_mj.scenarios import get_scenario
 
@@ -105,9 +106,8 @@ def parse_omegas(text: str) -> list[float]:
     values = [float(v) for v in values]
     if not values:
         raise ValueError("--omega-o is empty: give at least one omega_o")
-    bad = [v for v in values if not (math.isfinite(v) and v > 0)]
-    if bad:
-        raise ValueError(f"--omega-o {bad[0]:g} is not allowed: every omega_o must be finite and > 0")
+    for v in values:
+        check_omega(v, "--omega-o")
     return values
 
 
@@ -134,7 +134,7 @@ def grid(scenario: str, observers, omegas, seeds, overrides: dict | None = None)
     for obs in observers:
         parse_name(obs)
     observers = list(dict.fromkeys(observers))
-    omegas = list(dict.fromkeys(check_number("omega_o", w, 0, strict=True) for w in omegas))
+    omegas = list(dict.fromkeys(check_omega(w) for w in omegas))
     seeds = list(dict.fromkeys(check_seed(s) for s in seeds))
     combos = [tuple(c) for c in itertools.product(*axes)]
     for combo in combos:
@@ -215,7 +215,8 @@ def _row_problem(row) -> str | None:
         if key in ("scenario", "observer", "status"):
             ok, want = isinstance(value, str), "a string"
         elif key == "overrides":
-            ok, want = isinstance(value, dict), "an object"
+            ok, want = isinstance(value, dict) and all(
+                isinstance(v, (str, int, float, bool)) for v in value.values()), "an object of keys to values"
         elif key == "seed":
             ok, want = isinstance(value, int) and not isinstance(value, bool) and value >= 0, "an integer >= 0"
         elif key == "omega_o":
@@ -427,21 +428,23 @@ def export(rows: list[dict], path) -> str:
     table = [{**{c: r.get(c) for c in columns if not c.startswith("set:")},
               **{f"set:{k}": r.get("overrides", {}).get(k) for k in keys}} for r in rows]
     ext = os.path.splitext(path)[1].lower()
-    try:
-        if ext == ".csv":
-            with open(path, "w", newline="") as fh:
-                writer = csv.DictWriter(fh, columns)
-                writer.writeheader()
-                writer.writerows(table)
-        elif ext == ".parquet":
-            try:
-                import pyarrow as pa
-                import pyarrow.parquet as pq
-            except ImportError:
-                raise ValueError("Parquet export needs pyarrow: pip install pyarrow (or export to .csv)") from None
-            pq.write_table(pa.Table.from_pylist(table), path)
-        else:
-            raise ValueError(f"export to {path!r}: the extension must be .csv or .parquet")
-    except OSError as err:  # a full disk, a read-only folder: the file is incomplete or absent
+    if ext not in (".csv", ".parquet"):
+        raise ValueError(f"export to {path!r}: the extension must be .csv or .parquet")
+    if ext == ".parquet":
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ValueError("Parquet export needs pyarrow: pip install pyarrow (or export to .csv)") from None
+    try:  # written whole beside the destination, then renamed: a full disk leaves the old export, or none
+        with atomic_path(path) as part:
+            if ext == ".csv":
+                with open(part, "w", newline="") as fh:
+                    writer = csv.DictWriter(fh, columns)
+                    writer.writeheader()
+                    writer.writerows(table)
+            else:
+                pq.write_table(pa.Table.from_pylist(table), part)
+    except OSError as err:
         raise OSError(f"cannot write the export {path!r}: {_why(err, path)}") from None
     return path

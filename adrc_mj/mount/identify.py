@@ -229,27 +229,40 @@ class Problem:
     # ------------------------------------------------------------------ the log
     def _open_log(self) -> None:
         path = self.log_path
-        if path.is_dir():
-            raise ValueError(f"--log {path} is a folder: give a file")
+        if path.exists() and not path.is_file():
+            raise ValueError(f"--log {path} is not a regular file (a folder, a pipe or a device): give a file")
         if path.exists() and path.stat().st_size:
-            lines = path.read_text().splitlines()
+            try:
+                lines = path.read_text().splitlines()
+            except (OSError, UnicodeDecodeError) as err:
+                raise ValueError(f"{path}: not an identification log ({err})") from None
             try:
                 head = json.loads(lines[0])
             except ValueError:
                 raise ValueError(f"{path}: not an identification log (its first line is no JSON)") from None
-            if head.get("config") != json.loads(json.dumps(self.config())):
+            if not isinstance(head, dict) or head.get("config") != json.loads(json.dumps(self.config())):
                 raise ValueError(f"{path} is the log of another identification (other --fit, parameters or "
-                                 f"targets): give a new --log, or delete it to start over")
-            for line in lines[1:]:
+                                 f"targets), or no identification log: give a new --log, or delete it to start over")
+            for number, line in enumerate(lines[1:], 2):
                 try:
                     row = json.loads(line)
                 except ValueError:  # a line cut short by a kill: that evaluation is simply redone
-                    continue
+                    if number == len(lines):
+                        continue
+                    raise ValueError(f"{path}: line {number} is no JSON: not an identification log") from None
+                if not self._is_row(row):
+                    raise ValueError(f"{path}: line {number} is not an evaluation of this identification")
                 self.cache[tuple(row["x"])] = row
             path.write_text("".join(line + "\n" for line in lines if _is_json(line)))
         else:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps({"config": self.config()}) + "\n")
+
+    def _is_row(self, row) -> bool:
+        """Whether ``row`` is an evaluation as :meth:`evaluate` logs them."""
+        return (isinstance(row, dict) and isinstance(row.get("x"), list) and len(row["x"]) == len(self.free)
+                and all(isinstance(v, (int, float)) and math.isfinite(v) for v in row["x"])
+                and isinstance(row.get("loss"), (int, float)) and isinstance(row.get("residuals"), list))
 
     def _append(self, rows: list[dict]) -> None:
         if self.log_path is not None:

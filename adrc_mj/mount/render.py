@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from adrc_mj.core.metrics import ARCSEC
-from adrc_mj.core.observers import parse_name
+from adrc_mj.core.observers import check_omega, parse_name
 from adrc_mj.core.paper import paper_omega
 
 __all__ = ["QUALITIES", "EGL_PACKAGES", "make_renderer", "view_model", "set_flags", "azimuth_addresses",
@@ -179,11 +179,7 @@ def check_view(observer: str, omega_o, fps, exaggerate) -> tuple[float, int, flo
     bandwidth > 0 (None: Table 3's for the observer), ``fps`` frames per simulated second in 1..120,
     ``exaggerate`` the view's motion factor in 1..1e5."""
     parse_name(observer)  # unknown observer: ValueError naming the known ones
-    if omega_o is None:
-        omega_o = paper_omega(observer, "mount")
-    elif isinstance(omega_o, bool) or not isinstance(omega_o, (int, float)) or not (
-            math.isfinite(omega_o) and omega_o > 0):
-        raise ValueError(f"omega_o={omega_o!r} is not allowed: a finite number > 0 (rad/s), or None for Table 3's")
+    omega_o = paper_omega(observer, "mount") if omega_o is None else check_omega(omega_o)
     if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= 120:
         raise ValueError(f"fps={fps!r} is not allowed: an integer frame rate in 1..120 (30 is the default)")
     if isinstance(exaggerate, bool) or not isinstance(exaggerate, (int, float)) or not (

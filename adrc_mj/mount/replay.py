@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adrc_mj.core.observers import Unstable, parse_name
+from adrc_mj.core.observers import Unstable, check_omega, parse_name
 from adrc_mj.core.overrides import with_overrides
 from adrc_mj.core.validation import check_budget, check_time
 from adrc_mj.mount import engine
@@ -80,9 +80,7 @@ def _check_run(run, k: int) -> dict:
                          f"scenario and record optional" + (f"; unknown {sorted(unknown)}" if unknown else ""))
     parse_name(run["observer"])
     w, seed = run["omega_o"], run.get("seed", 0)
-    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not (
-            math.isfinite(w) and w > 0):
-        raise ValueError(f"runs[{k}]: omega_o={w!r} is not allowed: a finite number > 0 (rad/s)")
+    check_omega(w, f"runs[{k}]: omega_o")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"runs[{k}]: seed={seed!r} is not allowed: an integer >= 0")
     overrides = run.get("overrides") or {}
@@ -111,6 +109,8 @@ def replay_many(runs, nthread: int | None = None, record: bool = False, scenario
     if isinstance(runs, dict) or not hasattr(runs, "__len__"):
         raise ValueError("runs must be a list of dicts" + (", got one dict: wrap it in a list"
                                                             if isinstance(runs, dict) else f", got {runs!r}"))
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress={progress!r} is not allowed: a function of the control periods done, or None")
     engine.check_memory(len(runs), 1)  # a million runs is refused here, not after a million policies
     runs = [_check_run(r, k) for k, r in enumerate(runs)]
     scenarios = [replay_scenario(run.get("scenario", scenario), run["overrides"]) for run in runs]

@@ -143,17 +143,24 @@ def schedule(scn: LinearScenario, loop: ClosedLoop) -> Schedule:
     N = _grid_index(scn.T, dt, "T")
     resets: dict[int, list] = {}
 
+    def event(t, what):  # the grid index of an event at time t; N (never) for one at or after T
+        return _grid_index(t, dt, what) if t < scn.T else N
+
     def at(k, idx, value):
         if k < N:
             resets.setdefault(k, []).append((idx, value))
 
-    at(_grid_index(scn.reference.step_time, dt, "reference.step_time"), ix["r"], scn.reference.amplitude)
-    k_dist = _grid_index(scn.disturbance.start, dt, "disturbance.start")
+    at(event(scn.reference.step_time, "reference.step_time"), ix["r"], scn.reference.amplitude)
+    k_dist = event(scn.disturbance.start, "disturbance.start")
     at(k_dist, ix["s"], math.sin(scn.disturbance.omega * k_dist * dt))
     at(k_dist, ix["c"], math.cos(scn.disturbance.omega * k_dist * dt))
-    holds = np.arange(0, N, _grid_index(scn.noise.hold, dt, "noise.hold")) if scn.noise.variance > 0 else \
-        np.zeros(0, dtype=int)
-    return Schedule(N, min(_grid_index(scn.controller.t_on, dt, "controller.t_on"), N), resets, holds)
+    holds = np.zeros(0, dtype=int)
+    if scn.noise.variance > 0:
+        if scn.noise.hold < dt:
+            raise ValueError(f"noise.hold={scn.noise.hold!r} is not allowed: at least the output step dt={dt} "
+                             f"(each noise sample is held for a whole number of output steps)")
+        holds = np.arange(0, N, event(scn.noise.hold, "noise.hold") if scn.noise.hold < scn.T else N)
+    return Schedule(N, event(scn.controller.t_on, "controller.t_on"), resets, holds)
 
 
 def chunk_starts(N: int, events, k_on: int) -> list[int]:

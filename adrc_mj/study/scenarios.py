@@ -48,7 +48,7 @@ class Reference:
         check(self, "amplitude")
         check(self, "tau", 0, strict=True)
         check(self, "step_time", 0)
-        check(self, "order", 3, integer=True)  # q_d'' must be continuous
+        check(self, "order", 3, 20, integer=True)  # q_d'' must be continuous; 20: the observers' highest order
 
 
 @dataclass(frozen=True)
