@@ -2,6 +2,7 @@
 Pazderski), on the paper's linear plant and on a MuJoCo model of a two-axis gearless telescope mount."""
 import importlib
 import os
+import sys
 
 # MuJoCo picks its OpenGL platform when it first renders; off-screen EGL (Mesa on a CPU-only machine) is the
 # one that works headless. A user's own MUJOCO_GL wins.
@@ -52,15 +53,36 @@ def __dir__():
     return sorted(set(globals()) | set(_EXPORTS))
 
 
-def _register_envs():
+def _register(registration) -> None:
     # The registry holds only the entry point's name: the env module, and MuJoCo with it, loads on make().
-    import gymnasium
-
-    if "adrc_mj/TelescopeMount-v0" not in gymnasium.registry:
+    if "adrc_mj/TelescopeMount-v0" not in registration.registry:
         # max_episode_steps: the mount scenario's T / Ts (20 s / 1 ms), written out so that registering loads
         # no scenario; the TimeLimit it adds then ends an episode where the env's own truncation does
-        gymnasium.register(id="adrc_mj/TelescopeMount-v0", entry_point="adrc_mj.envs:make_telescope_mount",
-                           vector_entry_point="adrc_mj.envs:TelescopeMountVectorEnv", max_episode_steps=20_000)
+        registration.register(id="adrc_mj/TelescopeMount-v0", entry_point="adrc_mj.envs:make_telescope_mount",
+                              vector_entry_point="adrc_mj.envs:TelescopeMountVectorEnv", max_episode_steps=20_000)
 
 
-_register_envs()
+class _RegisterWhenGymnasiumLoads:
+    """An import hook: the env is registered the moment gymnasium's registry module has loaded, so that ``import
+    adrc_mj`` registers it without paying gymnasium's half second of imports (the command line needs none)."""
+
+    NAME = "gymnasium.envs.registration"
+
+    def find_spec(self, name, path, target=None):
+        if name != self.NAME:
+            return None
+        sys.meta_path.remove(self)
+        spec = next(filter(None, (f.find_spec(name, path, target) for f in sys.meta_path if hasattr(f, "find_spec"))))
+        load = spec.loader.exec_module
+
+        def exec_and_register(module):
+            load(module)
+            _register(module)
+        spec.loader.exec_module = exec_and_register
+        return spec
+
+
+if _RegisterWhenGymnasiumLoads.NAME in sys.modules:
+    _register(sys.modules[_RegisterWhenGymnasiumLoads.NAME])
+else:
+    sys.meta_path.insert(0, _RegisterWhenGymnasiumLoads())

@@ -1,6 +1,4 @@
 """``python -m adrc_mj``: the command line, as ``adrc-mj``."""
-import sys
+from adrc_mj.front.cli import run
 
-from adrc_mj.front.cli import main
-
-sys.exit(main())
+run()

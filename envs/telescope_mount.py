@@ -11,7 +11,7 @@ from adrc_mj.core.metrics import ARCSEC
 from adrc_mj.core.overrides import with_overrides
 from adrc_mj.core.validation import check_number
 from adrc_mj.mount import engine, layout
-from adrc_mj.mount.model import TORQUE_LIMIT, model_path
+from adrc_mj.mount.params import TORQUE_LIMIT, model_path
 from adrc_mj.mount.policy import POLICY_KEYS
 from adrc_mj.mount.render import QUALITIES
 from adrc_mj.mount.scenario import MountScenario, mount_scenario

@@ -13,7 +13,7 @@ from adrc_mj.core.metrics import ARCSEC
 from adrc_mj.core.validation import check_number
 from adrc_mj.mount import engine
 from adrc_mj.mount import layout as E
-from adrc_mj.mount.model import TORQUE_LIMIT
+from adrc_mj.mount.params import TORQUE_LIMIT
 
 from .telescope_mount import env_scenario
 

@@ -14,7 +14,7 @@ from mujoco import batch as mjbatch
 
 import adrc_mj  # noqa: F401  (registers the env)
 from adrc_mj import ADRCPolicy
-from adrc_mj.mount.model import load_model
+from adrc_mj.mount.mjcf import load_model
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 

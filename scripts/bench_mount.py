@@ -22,7 +22,7 @@ import numba
 from mujoco import batch as mjbatch
 
 from adrc_mj import OBSERVERS, replay_many
-from adrc_mj.mount.model import load_model
+from adrc_mj.mount.mjcf import load_model
 from adrc_mj.core.paper import paper_omega
 
 

@@ -34,6 +34,7 @@ def test_readme_has_its_quick_start_snippets():
     assert any('vectorization_mode="vector_entry_point"' in s for s in README_SNIPPETS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k", range(len(README_SNIPPETS)))
 def test_readme_snippet_runs(k):
     env = {**os.environ, "MUJOCO_GL": "egl"}
@@ -68,6 +69,7 @@ print(6 * 7)
 """
 
 
+@pytest.mark.slow
 def test_make_docs_writes_the_blocks_and_check_finds_a_stale_number(tmp_path):
     page = tmp_path / "page.md"
     page.write_text(DOC)

@@ -12,7 +12,7 @@ from adrc_mj import ADRCPolicy, replay_many
 from adrc_mj.mount.engine import SimulationFailed
 from adrc_mj.envs import TelescopeMountEnv
 from adrc_mj.mount.plant import Mount
-from adrc_mj.mount.model import MountParams, DisturbanceParams
+from adrc_mj.mount.params import MountParams, DisturbanceParams
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 SHORT = {"T": 5.4, "mount.encoder.noise_std": 5e-8}  # noise on: the seeds matter

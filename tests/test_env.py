@@ -112,6 +112,7 @@ def test_policy_through_gym_make_reproduces_the_replay():
     assert info["J_e"] == replay.costs["J_e"] and info["J_u"] == replay.costs["J_u"]
 
 
+@pytest.mark.slow
 def test_compare_script_prints_table3_identical_to_the_cli(tmp_path):
     script = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "scripts", "compare_observers.py"))
     args = ["--json", "--set", "T=6"]
@@ -160,6 +161,7 @@ def test_bad_actions_and_reset_options_are_errors():
         env.reset(options={"mount.Ts": 2e-3})
 
 
+@pytest.mark.slow
 def test_residual_policy_example_runs_and_changes_the_result(tmp_path):
     script = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "scripts", "residual_policy.py"))
     out = subprocess.run([sys.executable, script, "--seconds", "6"], cwd=tmp_path, capture_output=True, text=True,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from adrc_mj.mount.identify import Problem, identify
-from adrc_mj.mount.model import model_path
+from adrc_mj.mount.params import model_path
 from adrc_mj.mount.replay import replay_many
 from adrc_mj.mount.identify import KEYS, UNKNOWNS, MountUnknowns
 from adrc_mj.mount.scenario import load_identified
@@ -105,6 +105,7 @@ def test_the_committed_fits_reproduce_their_own_residuals(name):
     assert scn.mount.axis.mode == data["unknowns"]["mode"] and scn.controller.kp == data["unknowns"]["kp"]
 
 
+@pytest.mark.slow
 def test_the_dask_backend_gives_the_local_numbers():
     pytest.importorskip("dask.distributed")
     from adrc_mj.core.backends import parallel_backend

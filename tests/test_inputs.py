@@ -8,12 +8,13 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from adrc_mj.front.cli import main
-from adrc_mj.mount.model import MountParams
+from adrc_mj.mount.params import MountParams
 from adrc_mj.scenarios import get_scenario
 from adrc_mj.front.sweep import CutRowWarning, export, grid, parse_omegas, read_rows, sweep
 from adrc_mj.core.validation import check, check_budget, check_number, check_seed, check_seeds, check_time
@@ -295,7 +296,29 @@ def test_readers_skip_a_cut_last_line_and_leave_the_file_alone(tmp_path, capsys)
     assert len(read_rows(out)) == 2 and out.read_bytes() == whole
 
 
-def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_rows(tmp_path):
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    kids = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                kids.add(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            pass
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").exists() and " Z " not in Path(f"/proc/{pid}/stat").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_or_sigterm_stops_a_sweep_at_once_keeps_its_rows_and_its_workers(tmp_path, sig, code):
     out = tmp_path / "s.jsonl"
     proc = subprocess.Popen([sys.executable, "-W", "ignore", "-m", "adrc_mj.front.cli", "sweep", "--scenario",
                              "sim-noisy", "--omega-o", "10:1000:300:log", "--seeds", "3", "--out", str(out),
@@ -304,12 +327,69 @@ def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_rows(tmp_path):
         deadline = time.monotonic() + 60
         while (not out.exists() or out.stat().st_size < 2000) and time.monotonic() < deadline:
             time.sleep(0.1)
-        proc.send_signal(signal.SIGINT)
+        workers = _children(proc.pid)
+        proc.send_signal(sig)  # to the sweep alone (a terminal's Ctrl-C would reach its workers too)
         _, err = proc.communicate(timeout=20)
     finally:
         proc.kill()
-    assert proc.returncode == 130 and "interrupted; every finished run is in" in err
+    assert proc.returncode == code and "interrupted; every finished run is in" in err and "Traceback" not in err
     assert 0 < len(read_rows(out, repair=True)) < 900
+    time.sleep(1)
+    assert workers and [w for w in workers if _alive(w)] == []
+
+
+@pytest.mark.slow
+def test_ctrl_c_at_the_terminal_stops_a_dask_sweep_without_a_trace(tmp_path):
+    pytest.importorskip("dask.distributed")
+    out = tmp_path / "d.jsonl"
+    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-m", "adrc_mj.front.cli", "sweep", "--scenario",
+                             "mount", "--omega-o", "100:1000:40:log", "--seeds", "40", "--set", "T=6", "--out",
+                             str(out), "--backend", "dask", "--jobs", "2", "--no-progress"], stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while (not out.exists() or out.stat().st_size < 2000) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C at a terminal: the sweep and the cluster's processes
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted; every finished run is in" in err
+    assert 0 < len(read_rows(out, repair=True)) < 9600
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.2, 0.5, 1.0, 2.0, 3.5, 5.0])  # loading, simulating, saving, ending
+def test_ctrl_c_during_plot_exits_130_and_leaves_no_partial_png(tmp_path, delay):
+    exe = os.path.join(os.path.dirname(sys.executable), "adrc-mj")  # the console script a user runs
+    proc = subprocess.Popen([exe, "plot", "--scenario", "sim-clean", "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode in (0, 130), err  # 0: only if it was done before the signal came
+    assert os.listdir(tmp_path) == (["sim-clean.png"] if proc.returncode == 0 or out else [])
+    assert "Traceback" not in err and (proc.returncode == 130 or out.strip().endswith("sim-clean.png"))
+
+
+def test_report_into_a_read_only_folder_fails_before_any_work(tmp_path):
+    from adrc_mj.front.report import build_report
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)], capture_output=True)
+    if mounted.returncode:  # as a user, a folder's mode does it; root writes through any mode
+        if os.geteuid() == 0:
+            pytest.skip(f"cannot mount a read-only tmpfs: {mounted.stderr.decode().strip()}")
+        ro.chmod(0o555)
+    try:
+        start = time.perf_counter()
+        with pytest.raises(OSError, match=r"cannot write into .*ro/report': (Read-only file system|Permission denied)"):
+            build_report(ro / "report", quick=True)
+        assert time.perf_counter() - start < 2
+    finally:
+        if not mounted.returncode:
+            subprocess.run(["umount", str(ro)], check=True)
 
 
 # ---------------------------------------------------------------------------------------------- the CLI

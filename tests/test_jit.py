@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import adrc_mj
 from adrc_mj.core.metrics import ARCSEC
 
@@ -28,6 +30,7 @@ def _run(root: Path) -> float:
     return float(proc.stdout)
 
 
+@pytest.mark.slow
 def test_an_edit_to_a_module_the_compiled_code_reads_recompiles_it(tmp_path):
     package = tmp_path / "adrc_mj"
     shutil.copytree(Path(adrc_mj.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__"))

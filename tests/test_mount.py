@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from adrc_mj.core.friction import LuGreParams
-from adrc_mj.mount.model import (ELEVATION_FRICTION, ENCODER_QUANTUM, DisturbanceParams, ElevationHold, EncoderParams,
-                                  TAU_I_MAX, Friction, MountParams, model_path)
+from adrc_mj.mount.params import ELEVATION_FRICTION, ENCODER_QUANTUM, DisturbanceParams, ElevationHold, EncoderParams, TAU_I_MAX, Friction, MountParams, model_path
 from adrc_mj.mount.plant import Mount
 
 QUIET = MountParams(friction_az=Friction(enabled=False), friction_el=Friction(enabled=False),
@@ -160,16 +159,19 @@ def test_steps_without_mujoco_warnings():
 
 
 # ----------------------------------------------------------------------------- parameters and errors
-@pytest.mark.parametrize("Ts, word", [(0.0, "Ts=0.0 .* > 0"), (-1e-3, "> 0"), (7.5e-4, "multiple"),
-                                      (float("nan"), "Ts=nan"), (3e-4, "multiple")])
-def test_bad_control_period(Ts, word):
+@pytest.mark.parametrize("params, word", [
+    (dict(Ts=0.0), "Ts=0.0 is not allowed: .* >= 1e-05"), (dict(Ts=-1e-3), "Ts=-0.001"), (dict(Ts=float("nan")), "Ts=nan"),
+    (dict(Ts=2.0), "Ts=2.0 .* <= 1"), (dict(substeps=0), "substeps=0 .* >= 1"), (dict(substeps=1.5), "substeps=1.5"),
+    (dict(substeps=10**6), "substeps=1000000 .* <= 1000")])
+def test_bad_control_period_or_physics_step(params, word):
     with pytest.raises(ValueError, match=word):
-        Mount(MountParams(Ts=Ts))
+        Mount(MountParams(**params))
 
 
-def test_good_control_periods():
-    assert Mount(MountParams(Ts=5e-4)).n_substeps == 1
-    assert Mount(MountParams(Ts=2e-3)).n_substeps == 4
+def test_the_physics_step_is_the_control_period_over_the_substeps():
+    assert Mount(MountParams(Ts=5e-4, substeps=1)).h == 5e-4
+    mt = Mount(MountParams(Ts=2e-3, substeps=8))
+    assert mt.h == 2.5e-4 and mt.model.opt.timestep == 2.5e-4 and mt.n_substeps == 8
     assert Mount().n_substeps == 2
 
 
@@ -435,7 +437,8 @@ def test_load_side_disturbance_is_a_torque_on_the_fork(share):
 
 
 def test_axis_parameters_set_the_two_mass_mode_and_inertias():
-    from adrc_mj.mount.model import AxisParams, model_for
+    from adrc_mj.mount.params import AxisParams
+    from adrc_mj.mount.mjcf import model_for
     axis = AxisParams(J=32.0, load_share=0.35, mode=58.0, zeta=0.08)
     m = model_for(MountParams(axis=axis))
     d = mujoco.MjData(m)
@@ -462,7 +465,8 @@ def test_a_run_leaves_nothing_behind_for_the_next_one():
     analysis does) and scribbles over the models it was handed; none of it reaches A."""
     from adrc_mj import simulate
     from adrc_mj.mount.analysis import loop_eigenvalues
-    from adrc_mj.mount.model import AxisParams, load_model, model_for
+    from adrc_mj.mount.params import AxisParams
+    from adrc_mj.mount.mjcf import load_model, model_for
 
     def run_a():
         return simulate("mount-estimated", "eso3", 140.0, {"T": 5.5}).costs

@@ -5,7 +5,7 @@ import pytest
 from adrc_mj.core.controller import Controller
 from adrc_mj.core.friction import LuGre, LuGreParams
 from adrc_mj.core.observers import make_observer
-from adrc_mj.mount.model import Friction
+from adrc_mj.mount.params import Friction
 from adrc_mj.mount.policy import ADRCPolicy
 from adrc_mj.mount.scenario import MountController
 

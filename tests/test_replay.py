@@ -79,8 +79,8 @@ def test_soft_pd_leans_on_the_friction_model_a_stiffer_one_does_not():
 def test_bad_mount_parameters_are_clear_errors():
     with pytest.raises(ValueError, match="Ts"):
         simulate("mount", "eso3", 140.0, {"mount.Ts": 0.0})
-    with pytest.raises(ValueError, match="multiple"):
-        simulate("mount", "eso3", 140.0, {"mount.Ts": 7e-4})
+    with pytest.raises(ValueError, match="substeps=0"):
+        simulate("mount", "eso3", 140.0, {"mount.substeps": 0})
     with pytest.raises(ValueError, match="unknown observer"):
         simulate("mount", "eso-three", 140.0)
     with pytest.raises(ValueError, match="t_from"):

@@ -22,6 +22,8 @@ import pytest
 from adrc_mj.core.files import atomic_path
 from adrc_mj.front.report import QUICK_VIDEO_SECONDS, build_report
 
+pytestmark = pytest.mark.slow  # end to end: a whole report, in a browser
+
 CHROMIUM = shutil.which("chromium")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
          "--disable-component-update", "--disable-sync"]
@@ -138,7 +140,7 @@ def test_figures_and_video_are_embedded_and_decode(page):
 def test_parameters_and_versions(page):
     import mujoco
 
-    from adrc_mj.mount.model import model_path
+    from adrc_mj.mount.params import model_path
     from adrc_mj.mount.identify import UNKNOWNS
     tab = page[0]
     header, *rows = dom_table(tab, "unknowns")["rows"]

@@ -10,7 +10,7 @@ import adrc_mj  # noqa: F401
 from adrc_mj import replay_many
 from adrc_mj.core.friction import LuGre
 from adrc_mj.core.metrics import ARCSEC, amplitude_spectrum
-from adrc_mj.mount.model import ENCODER_QUANTUM
+from adrc_mj.mount.params import ENCODER_QUANTUM
 from adrc_mj.scenarios import SCENARIOS
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"

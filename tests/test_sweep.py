@@ -86,6 +86,7 @@ def test_unstable_points_are_rows_not_errors(tmp_path):
     assert status[("reso", 60.0)] == "ok"
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_numbers(tmp_path):
     runs = _grid()
     sweep(runs, tmp_path / "local.jsonl", "local", n_jobs=2, progress=False)

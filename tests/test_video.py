@@ -110,6 +110,7 @@ def test_bad_output_path(tmp_path):
         render_video(tmp_path / "folder.mp4", seconds=1, progress=False)
 
 
+@pytest.mark.slow
 def test_full_disk_is_an_error_and_leaves_no_file(tmp_path):
     small = tmp_path / "small"
     small.mkdir()
@@ -124,7 +125,9 @@ def test_full_disk_is_an_error_and_leaves_no_file(tmp_path):
         subprocess.run(["umount", str(small)], check=True)
 
 
-def test_ctrl_c_keeps_the_previous_video_and_leaves_no_partial_file(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_or_sigterm_keeps_the_previous_video_and_leaves_no_partial_file(tmp_path, sig, code):
     out = tmp_path / "mount.mp4"
     out.write_bytes(b"the previous video")
     proc = subprocess.Popen([sys.executable, "-m", "adrc_mj.front.cli", "video", "--seconds", "60", "--out", str(out),
@@ -133,7 +136,7 @@ def test_ctrl_c_keeps_the_previous_video_and_leaves_no_partial_file(tmp_path):
     deadline = time.monotonic() + 60
     while not (part.exists() and part.stat().st_size > 0) and time.monotonic() < deadline:
         time.sleep(0.1)  # until frames are being written
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=30) == 130, proc.stderr.read().decode()
+    proc.send_signal(sig)
+    assert proc.wait(timeout=30) == code, proc.stderr.read().decode()
     assert out.read_bytes() == b"the previous video"
     assert os.listdir(tmp_path) == ["mount.mp4"]

@@ -18,6 +18,8 @@ import time
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # end to end: a display and whole commands
+
 EXE = os.path.join(os.path.dirname(sys.executable), "adrc-mj")
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 LABEL_BOX = (60, 40, 0)  # the video's exaggeration label: its box's fill, top right

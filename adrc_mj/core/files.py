@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import tempfile
 from pathlib import Path
 
 __all__ = ["atomic_path", "check_writable"]
@@ -17,10 +18,9 @@ def check_writable(folder) -> Path:
         raise OSError(f"{str(folder)!r} is not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
     except OSError as err:
-        raise OSError(f"cannot make the folder {str(folder)!r}: {err.strerror or err}") from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise OSError(f"cannot write into {str(folder)!r}: permission denied")
+        raise OSError(f"cannot write into {str(folder)!r}: {err.strerror or err}") from None
     return folder
 
 

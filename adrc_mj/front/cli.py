@@ -359,23 +359,37 @@ class Terminated(KeyboardInterrupt):
     Ctrl-C: a partial output is removed, worker processes are stopped."""
 
 
-def _terminate(signum, frame):
-    raise Terminated
-
-
 def main(argv=None):
     """The command line; returns the exit status: 0, 1 (a file), 2 (a bad request), 130 (Ctrl-C), 143 (SIGTERM)."""
+    signals = []
+
+    def interrupt(signum, frame):
+        signals.append(signum)
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    previous = {s: signal.signal(s, interrupt) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     try:
-        return _main(argv)
+        code = _main(argv)
     except Terminated:
-        return 143
+        code = 143
     except KeyboardInterrupt:  # also while the parser or a command's modules load
-        return 130
+        code = 130
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if signals and code == 0:  # the signal came, and some library's code swallowed its exception
+        code = 143 if signals[0] == signal.SIGTERM else 130
+    return code
+
+
+def run():
+    """The console script (and ``python -m``): :func:`main`, then the interpreter's shutdown with Ctrl-C and
+    SIGTERM ignored, so that a signal arriving as the command ends cannot turn its status into a death by signal."""
+    code = main()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
+    sys.exit(code)
 
 
 def _main(argv):
@@ -538,4 +552,4 @@ def _main(argv):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

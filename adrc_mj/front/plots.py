@@ -248,7 +248,6 @@ def paper_figure(scenario: str, out, seed: int = 0, overrides: dict | None = Non
     error, control signal and error spectrum; a run that diverges or saturates is named in a note, not drawn).
     Returns the path."""
     from adrc_mj.core.paper import paper_row
-    from adrc_mj.mount.replay import Diverged
     from adrc_mj.simulation import simulate
 
     path = os.path.join(out, f"{scenario}.png")
@@ -256,6 +255,7 @@ def paper_figure(scenario: str, out, seed: int = 0, overrides: dict | None = Non
         results = [simulate(scenario, obs, None, overrides, seed=seed) for obs in OBSERVERS]
         simulation_figure(results, path, title=f"{scenario}: control error and control signal (paper's omega_o)")
         return path
+    from adrc_mj.mount.replay import Diverged
     results, notes = [], []
     for obs in OBSERVERS:
         omega = paper_row(3, obs)["omega_o"]

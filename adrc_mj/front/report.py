@@ -129,7 +129,7 @@ def _parameters():
     """The unknowns with their bounds, identified values, plausible ranges and reasons, then the hand-estimated
     mount's parameters and sources as ``models/README.md`` tabulates them."""
     from adrc_mj.mount.identify import UNKNOWNS
-    from adrc_mj.mount.model import model_path
+    from adrc_mj.mount.params import model_path
     fit = json.loads(model_path("identified.json").read_text())
     spread = fit["uncertainty"]
     header = ["unknown", "nominal", "bounds", "identified", "plausible range", "why these bounds"]

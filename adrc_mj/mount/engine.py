@@ -48,7 +48,7 @@ from adrc_mj.mount import pool
 from adrc_mj.mount.capi import (A_CTRL, A_DATA, A_MODEL, A_QFRC, A_QPOS, A_QVEL, NA, NWARN, addresses, f64, mj_step,
                                 void, warnings_raised)
 from adrc_mj.mount.layout import *  # noqa: F403 - the loop reads the rows by their column names (P_*, S_*, C_*, I_*)
-from adrc_mj.mount.model import _compiled, apply_axis, model_for, validate_model
+from adrc_mj.mount.mjcf import _compiled, apply_params, model_for, validate_model
 
 __all__ = ["OK", "DIVERGED", "FAILED", "MountEngine", "ControllerRows", "SimulationFailed", "CHUNK", "SIGNALS"]
 
@@ -480,17 +480,18 @@ class MountEngine:
         n = len(self.scenarios)
         if n == 0:
             raise ValueError("a MountEngine needs at least one scenario")
-        check_memory(n, 1 if model is not None else len({s.mount.axis for s in self.scenarios}), int(record))
-        if model is None:  # a model of this engine's own per axis, shared by its simulations (they only read it)
+        keys = [(s.mount.axis, s.mount.substeps) for s in self.scenarios]
+        check_memory(n, 1 if model is not None else len(set(keys)), int(record))
+        if model is None:  # a model of this engine's own per axis and step, shared by its simulations (they read it)
             own = {}
-            for s in self.scenarios:
-                if s.mount.axis not in own:
-                    own[s.mount.axis] = model_for(s.mount)
-            models = [own[s.mount.axis] for s in self.scenarios]
+            for key, s in zip(keys, self.scenarios):
+                if key not in own:
+                    own[key] = model_for(s.mount)
+            models = [own[key] for key in keys]
         else:
             models = list(model) if isinstance(model, (list, tuple)) else [model] * n
             for m, s in zip(models, self.scenarios):  # a model of the caller's (the env's own): written in place
-                apply_axis(m, s.mount.axis, _compiled())
+                apply_params(m, s.mount, _compiled())
         if len(models) != n:
             raise ValueError(f"{len(models)} models for {n} simulations: give one model or one per simulation")
         for m in {id(m): m for m in models}.values():
@@ -503,7 +504,7 @@ class MountEngine:
         self.Ts = Ts.pop()
         m0 = self.models[0]
         self.h = float(m0.opt.timestep)
-        self.P = np.array([plant_row(s, float(m.opt.timestep)) for s, m in zip(self.scenarios, self.models)])
+        self.P = np.array([plant_row(s) for s in self.scenarios])
         if not stop_on_divergence:  # a bare plant (Mount) runs wherever its commands take it
             self.P[:, P_E_LIMIT] = math.inf
         self.n_substeps = int(self.P[0, P_NSUB])

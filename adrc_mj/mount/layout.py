@@ -57,14 +57,10 @@ def _lugre_row(p) -> list[float]:
     return [1.0, p.Fc, p.Fs - p.Fc, 1.0 / p.vs, p.s0, p.s1, p.s2]
 
 
-def plant_row(scn, h: float) -> np.ndarray:
-    """The ``P_*`` row of one :class:`~adrc_mj.mount.scenario.MountScenario` for a model whose timestep is ``h``."""
+def plant_row(scn) -> np.ndarray:
+    """The ``P_*`` row of one :class:`~adrc_mj.mount.scenario.MountScenario`."""
     mp = scn.mount
-    ratio = mp.Ts / h
-    n = int(round(ratio))
-    if not (n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)):
-        raise ValueError(f"control period Ts={mp.Ts!r} s must be a positive integer multiple of the model timestep "
-                         f"{h!r} s (Ts/timestep = {ratio!r})")
+    n, h = mp.substeps, mp.Ts / mp.substeps
     dist, enc, hold = mp.disturbance, mp.encoder, mp.el_hold
     row = [mp.Ts, h, n, mp.torque_limit, mp.tau_i, mp.delay, dist.amplitude if dist.enabled else 0.0, dist.omega,
            dist.phase, dist.load_share, *_lugre_row(mp.friction_az.params()), *_lugre_row(mp.friction_el.params()),

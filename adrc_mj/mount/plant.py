@@ -3,7 +3,7 @@
 For a controller of the caller's own (any sampled law from the encoder reading); the ADR controller's replay is
 :mod:`adrc_mj.mount.replay`, the gymnasium env :mod:`adrc_mj.envs`. Per-period values (``tau_applied``,
 ``tau_friction``, ``tau_disturbance``, ``tau_el``) are means over the physics substeps of the last control period:
-the zero-order-hold equivalents of what the rotor felt (signs: :mod:`adrc_mj.mount.model`).
+the zero-order-hold equivalents of what the rotor felt (signs: :mod:`adrc_mj.mount.params`).
 
 Example
 -------
@@ -22,7 +22,8 @@ import mujoco
 
 from adrc_mj.mount.engine import MountEngine, SimulationFailed
 from adrc_mj.mount.layout import STATE
-from adrc_mj.mount.model import MountParams, load_model, model_path
+from adrc_mj.mount.params import MountParams, model_path
+from adrc_mj.mount.mjcf import load_model
 from adrc_mj.mount.scenario import MountScenario
 
 __all__ = ["Mount"]

@@ -24,7 +24,7 @@ from adrc_mj.core.validation import check_number
 from adrc_mj.mount import engine
 from adrc_mj.mount import layout
 from adrc_mj.mount.layout import ControllerRows
-from adrc_mj.mount.model import TORQUE_LIMIT
+from adrc_mj.mount.params import TORQUE_LIMIT
 
 #: the scenario keys a policy takes (the rest belong to the mount: the env's ``make`` keywords)
 POLICY_KEYS = ("controller.", "observer.")

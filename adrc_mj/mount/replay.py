@@ -18,7 +18,7 @@ from adrc_mj.core.overrides import with_overrides
 from adrc_mj.core.validation import check_budget, check_time
 from adrc_mj.mount import engine
 from adrc_mj.mount.layout import DIVERGED, FAILED, S_K, S_STATUS, SIGNALS
-from adrc_mj.mount.model import TORQUE_LIMIT
+from adrc_mj.mount.params import TORQUE_LIMIT
 from adrc_mj.mount.policy import ADRCPolicy
 from adrc_mj.mount.scenario import MountScenario, mount_scenario
 

@@ -16,7 +16,7 @@ from adrc_mj.core.controller import Controller
 from adrc_mj.core.observers import ObserverParams
 from adrc_mj.core.overrides import with_overrides
 from adrc_mj.core.validation import check
-from adrc_mj.mount.model import Friction, MountParams, model_path
+from adrc_mj.mount.params import Friction, MountParams, model_path
 
 __all__ = ["SineReference", "MountController", "MountScenario", "MOUNT_SCENARIOS", "mount_scenario",
            "load_identified"]

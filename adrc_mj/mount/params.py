@@ -1,5 +1,5 @@
-"""The MuJoCo telescope mount's model and parameters: the MJCF (``models/scene.xml``), the switches of the
-simulation around it, and the axis parameters written into a copy of it.
+"""The MuJoCo telescope mount's parameters: the switches of the simulation around the MJCF
+(``models/scene.xml``), and the axis parameters written into a copy of it (:mod:`adrc_mj.mount.mjcf`).
 
 The MJCF is a two-axis gearless fork mount, each axis a two-mass system (motor rotor + a compliant hinge).
 What the MJCF does not hold is a parameter dataclass here, used by :mod:`adrc_mj.mount.engine`, which every
@@ -16,27 +16,21 @@ torque is held (ZOH) over the period.
 Sign conventions: all ``tau_*`` are torques *on* the azimuth rotor, so that over one period
 ``J q'' ~ tau_applied + tau_friction + tau_disturbance + (flexible coupling)``; ``tau_friction = -F_LuGre``.
 
-Models: the MJCF is compiled once per file and cached privately; :func:`load_model` and :func:`model_for` hand
-out copies, which the caller owns, so that nothing one run writes into its model reaches another.
+Nothing here imports MuJoCo: the linear study's commands, which read these parameters through the scenarios, do
+not pay for it.
 """
 
 from __future__ import annotations
 
-import copy
-import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
-import numpy as np
-
 from adrc_mj.core.friction import LuGreParams
 from adrc_mj.core.validation import check
 
-__all__ = ["TORQUE_LIMIT", "model_path", "load_model", "model_for", "apply_axis", "validate_model", "AxisParams",
-           "DisturbanceParams", "EncoderParams", "ElevationHold", "Friction", "MountParams", "ELEVATION_FRICTION",
-           "ENCODER_QUANTUM", "TAU_I_MAX"]
+__all__ = ["TORQUE_LIMIT", "model_path", "AxisParams", "DisturbanceParams", "EncoderParams", "ElevationHold",
+           "Friction", "MountParams", "ELEVATION_FRICTION", "ENCODER_QUANTUM", "TAU_I_MAX"]
 
 #: The azimuth actuator's torque limit (N m) wherever one must be finite (the env's normalised action, the
 #: replay): an estimate for a direct-drive motor of this class. ``Mount`` itself defaults to no limit.
@@ -49,14 +43,13 @@ ENCODER_QUANTUM = 2.0 * math.pi / 2**32
 #: an estimate, nothing about the elevation axis is published).
 ELEVATION_FRICTION = LuGreParams().scaled(0.5)
 
+#: the most physics steps in a control period (a 1 us step at the 1 kHz loop)
+MAX_SUBSTEPS = 1000
+
 #: the slowest current loop (s): ten control periods; beyond, the "current loop" would be the slowest part of
 #: the position loop, which no drive of this class is
 TAU_I_MAX = 1e-2
 
-#: the largest MJCF file read (the committed scene is 8 kB): /dev/zero or a huge file is refused unread
-MAX_MJCF_BYTES = 2**24
-
-_JOINTS = ("az_motor", "az_flex", "el_motor", "el_flex")
 
 
 def model_path(name: str = "scene.xml") -> Path:
@@ -67,7 +60,7 @@ def model_path(name: str = "scene.xml") -> Path:
     return path
 
 
-def _check(cond: bool, msg: str) -> None:
+def check_that(cond: bool, msg: str) -> None:
     if not cond:
         raise ValueError(msg)
 
@@ -188,7 +181,7 @@ class Friction:
     def __post_init__(self) -> None:
         check(self, "level", 0, 1e3, strict=True)
         check(self, "viscous", 0, 1e3)
-        _check(isinstance(self.lugre, LuGreParams), f"Friction.lugre must be a LuGreParams, got {self.lugre!r}")
+        check_that(isinstance(self.lugre, LuGreParams), f"Friction.lugre must be a LuGreParams, got {self.lugre!r}")
 
     def params(self) -> LuGreParams | None:
         """The LuGre set that acts (None when disabled)."""
@@ -202,7 +195,8 @@ class Friction:
 class MountParams:
     """Every switch of the mount simulation.
 
-    Ts : control period (s), default 1e-3; a positive integer multiple of the model timestep (0.5 ms).
+    Ts : control period (s), default 1e-3.
+    substeps : physics steps per control period (the model's timestep is ``Ts / substeps``).
     friction_az, friction_el : each motor joint's LuGre friction (:class:`Friction`).
     disturbance : external torque on the azimuth motor (:class:`DisturbanceParams`).
     encoder : :class:`EncoderParams`.
@@ -216,6 +210,7 @@ class MountParams:
     """
 
     Ts: float = 1e-3
+    substeps: int = 2
     friction_az: Friction = field(default_factory=Friction)
     friction_el: Friction = field(default_factory=lambda: Friction(lugre=ELEVATION_FRICTION))
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
@@ -227,91 +222,12 @@ class MountParams:
     axis: AxisParams = field(default_factory=AxisParams)
 
     def __post_init__(self) -> None:
-        check(self, "Ts", 0, strict=True)  # a multiple of the model timestep: checked by Mount
+        check(self, "Ts", 1e-5, 1.0)  # s: a sampled controller from 100 kHz to 1 Hz
+        check(self, "substeps", 1, MAX_SUBSTEPS, integer=True)
         check(self, "tau_i", 0, TAU_I_MAX)
         check(self, "delay", 0, self.Ts)
         check(self, "torque_limit", 0, strict=True, allow_inf=True)
         for n, cls in (("friction_az", Friction), ("friction_el", Friction), ("disturbance", DisturbanceParams),
                        ("encoder", EncoderParams), ("el_hold", ElevationHold), ("axis", AxisParams)):
             v = getattr(self, n)
-            _check(isinstance(v, cls), f"MountParams.{n} must be a {cls.__name__}, got {type(v).__name__}")
-
-
-def load_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """A mount model compiled from an MJCF file (default :func:`model_path` ``("scene.xml")``) and checked: a
-    copy that the caller owns (the compiled model is cached per file: compiling takes about 20 ms)."""
-    return copy.copy(_compiled(path))
-
-
-def _compiled(path: str | Path | None = None) -> mujoco.MjModel:
-    """The cached compiled model of ``path``, shared: never handed out, never written."""
-    path = Path(path).resolve() if path is not None else model_path()
-    return _compile(path, path.stat().st_mtime_ns if path.is_file() else 0)
-
-
-@functools.lru_cache(maxsize=16)
-def _compile(path: Path, mtime_ns: int) -> mujoco.MjModel:
-    if path.exists() and not path.is_file():  # a folder, a FIFO (MuJoCo would wait on it for ever), a device
-        raise ValueError(f"mount model {str(path)!r} is not a regular file")
-    if path.is_file() and path.stat().st_size > MAX_MJCF_BYTES:
-        raise ValueError(f"mount model {str(path)!r} is {path.stat().st_size:,} bytes: no MJCF of a mount is "
-                         f"larger than {MAX_MJCF_BYTES:,}")
-    try:
-        model = mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as exc:  # MuJoCo's compiler errors (e.g. negative inertia) are ValueErrors
-        raise ValueError(f"invalid mount model {path}: {exc}") from exc
-    validate_model(model, path)
-    return model
-
-
-def model_for(params: MountParams, path: str | Path | None = None) -> mujoco.MjModel:
-    """A model for a simulation with ``params``, owned by the caller: the MJCF with ``params.axis`` written in."""
-    model = load_model(path)
-    apply_axis(model, params.axis, _compiled(path))
-    return model
-
-
-def apply_axis(model: mujoco.MjModel, axis: AxisParams, base: mujoco.MjModel) -> None:
-    """Write ``axis`` into ``model`` (a copy of ``base``): the rotor's and the fork's vertical inertias and the
-    compliance's stiffness and damping. Inertias are measured on ``base`` with ``mj_fullM`` (tube at zenith)."""
-    d = mujoco.MjData(base)
-    mujoco.mj_resetDataKeyframe(base, d, 0) if base.nkey else mujoco.mj_resetData(base, d)
-    mujoco.mj_forward(base, d)
-    M = np.zeros((base.nv, base.nv))
-    mujoco.mj_fullM(base, d, M)
-    jnt = {j: mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ("az_motor", "az_flex")}
-    i_m, i_f = int(base.jnt_dofadr[jnt["az_motor"]]), int(base.jnt_dofadr[jnt["az_flex"]])
-    J_load_now, J_all_now = M[i_f, i_f], M[i_m, i_m]
-    J_load = axis.load_share * axis.J
-    J_rotor = axis.J - J_load
-    rotor = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, "az_rotor")
-    fork = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, "fork")
-    model.body_inertia[rotor, 2] = base.body_inertia[rotor, 2] + J_rotor - (J_all_now - J_load_now)
-    izz = base.body_inertia[fork, 2] + J_load - J_load_now
-    _check(izz > 0.0, f"axis.load_share={axis.load_share!r} at J={axis.J!r} leaves the fork no inertia of its own")
-    model.body_inertia[fork, 2] = izz
-    model.body_inertia[fork, :2] = np.maximum(base.body_inertia[fork, :2], 0.5 * izz)  # a physical body
-    k = axis.mode**2 * J_rotor * J_load / axis.J
-    model.jnt_stiffness[jnt["az_flex"]] = k
-    model.dof_damping[i_f] = 2.0 * axis.zeta * math.sqrt(k * J_rotor * J_load / axis.J)
-
-
-def validate_model(m: mujoco.MjModel, name="<given MjModel>") -> None:
-    """The joints, actuators and physical values the engine relies on; ValueError naming what is wrong."""
-    for j in _JOINTS:
-        i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-        _check(i >= 0, f"mount model {name} has no joint named {j!r}")
-        _check(m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE, f"joint {j!r} must be a hinge")
-    for j in ("az_flex", "el_flex"):
-        i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-        _check(m.jnt_stiffness[i] > 0.0, f"joint {j!r} needs a positive stiffness, got {m.jnt_stiffness[i]}")
-        _check(m.dof_damping[m.jnt_dofadr[i]] >= 0.0, f"joint {j!r} needs a non-negative damping")
-    for b in range(1, m.nbody):
-        body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
-        _check(m.body_mass[b] > 0.0, f"body {body!r}: mass must be positive, got {m.body_mass[b]}")
-        _check(bool(np.all(m.body_inertia[b] > 0.0)),
-               f"body {body!r}: principal inertias must be positive, got {m.body_inertia[b].tolist()}")
-    _check(m.opt.timestep > 0.0, f"model timestep must be positive, got {m.opt.timestep}")
-    for actuator in ("az", "el"):
-        _check(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator) >= 0,
-               f"mount model {name} has no actuator named {actuator!r}")
+            check_that(isinstance(v, cls), f"MountParams.{n} must be a {cls.__name__}, got {type(v).__name__}")
