@@ -27,7 +27,13 @@
 <mujoco model="telescope_mount">
   <compiler angle="radian" autolimits="true"/>
 
-  <option integrator="implicitfast" timestep="0.0005"/>
+  <!-- RK4: with the LuGre friction at each step's midpoint (adrc_mj.mount.engine) the replay's Table 3 costs are
+       within 1 % of their converged values at 2 steps a 1 ms period; implicitfast, first order, needed 16
+       (docs/mount.md, "The physics step"). The engine sets the timestep to Ts / mount.substeps. -->
+  <option integrator="RK4" timestep="0.0005">
+    <!-- no geom collides (contype 0): no collision detection to run -->
+    <flag contact="disable"/>
+  </option>
 
   <!-- The arena of each MjData: no contacts, at most the elevation's range limit as a constraint, so a step uses
        under 2 kB (measured: 1016 bytes of arena, 600 of stack); MuJoCo's default reserves 13 MB a simulation. -->

@@ -1,5 +1,6 @@
 """The MuJoCo telescope mount: model, modal properties, sensors, actuation, errors, closed loop."""
 
+import copy
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import replace
@@ -44,7 +45,7 @@ def test_model_files_and_structure():
     assert scene.name == "scene.xml" and scene.is_absolute() and scene.is_file()
     mount_xml = model_path("telescope_mount.xml")
     m = mujoco.MjModel.from_xml_path(str(scene))
-    assert m.opt.timestep == 0.0005 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert m.opt.timestep == 0.0005 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     for j in ("az_motor", "az_flex", "el_motor", "el_flex"):
         assert m.jnt_type[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] == mujoco.mjtJoint.mjJNT_HINGE
     for cam in ("fixed", "track"):
@@ -106,6 +107,8 @@ def test_modal_analysis_of_the_linearised_model(home):
     """Eigenvalues of mjd_transitionFD at home (tube at zenith, no friction, no control): the free-free
     two-mass modes of each axis; s = log(lambda) / h."""
     m, d = home
+    m = copy.copy(m)
+    m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # transitionFD takes no RK4; the modes are the model's
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_forward(m, d)

@@ -40,7 +40,7 @@ import mujoco
 import numba
 import numpy as np
 
-from adrc_mj.core.friction import lugre_update
+from adrc_mj.core.friction import lugre_midpoint, lugre_update
 from adrc_mj.core.jit import jit
 from adrc_mj.core.metrics import ARCSEC
 from adrc_mj.core.validation import check_budget
@@ -60,7 +60,9 @@ class SimulationFailed(RuntimeError):
 #: control periods per compiled call: the noise refill, Ctrl-C and the warning checks happen between calls
 CHUNK = 1000
 
-_lugre = jit(lugre_update)
+_lugre = jit(lugre_midpoint)
+_FRICTION_ITERATIONS = 3
+_lugre_model = jit(lugre_update)
 
 
 @jit
@@ -96,6 +98,22 @@ def _reference(P, S, i, t):
 
 
 @jit
+def _friction_midpoint(P, i, col, z, v, v_last, f_last, f_now, minv, h):
+    """The bristle over a physics step and the friction at its middle, ``(z+, F)``. The midpoint velocity solves
+    ``v_mid = v + (h / 2) (a_rest + minv (f_now - F(v_mid)))``: the last step's acceleration with its torques on the
+    motor (``f_last``, friction included) taken out and this step's (``f_now``, friction to come) put in. Fixed
+    point iterations converge by ``h minv dF/dv / 2`` a step (0.02 at 0.5 ms)."""
+    a_rest = (v - v_last) / h - minv * f_last
+    z_end, F = z, 0.0
+    v_mid = v + 0.5 * h * (a_rest + minv * f_last)  # the last step's friction, to start from
+    for _ in range(_FRICTION_ITERATIONS):
+        z_end, F = _lugre(z, v_mid, h, P[i, col], P[i, col + 1], P[i, col + 2], P[i, col + 3], P[i, col + 4],
+                          P[i, col + 5])
+        v_mid = v + 0.5 * h * (a_rest + minv * (f_now - F))
+    return z_end, F
+
+
+@jit
 def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     """One control period of simulation ``i``: hold the command over the substeps (LuGre, disturbance, current
     loop, saturation), then read the encoder and update the costs. ``cmd_el`` NaN: the elevation hold acts."""
@@ -117,6 +135,7 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     h, tau_i, delay = P[i, P_H], P[i, P_TAU_I], P[i, P_DELAY]
     amp, w, phase, load = P[i, P_D_AMP], P[i, P_D_W], P[i, P_D_PHASE], P[i, P_D_LOAD]
     lag, t, z_az, z_el, u_prev = S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV]
+    v_az, v_el, f_az, f_el = S[i, S_V_AZ], S[i, S_V_EL], S[i, S_F_AZ], S[i, S_F_EL]
     sum_ta = sum_fr = sum_d = 0.0
     n = int(P[i, P_NSUB])
     for j in range(n):
@@ -127,15 +146,16 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
         lag, area = _lag_segment(lag, u, h - held, tau_i)
         ta = (area_prev + area) / h
         dist = amp * math.sin(w * t + phase)
+        # friction at the step's midpoint velocity (implicit midpoint rule: the force MuJoCo holds over the step is
+        # the friction at the step's middle, second order; at the step's start it made the replay first order)
         fr = 0.0
         if P[i, P_FA_ON] != 0.0:
-            z_az, _, F = _lugre(z_az, qvel[da], h, P[i, P_FA_FC], P[i, P_FA_DF], P[i, P_FA_IVS], P[i, P_FA_S0],
-                                P[i, P_FA_S1], P[i, P_FA_S2])
-            fr = -F
+            z_az, F = _friction_midpoint(P, i, P_FA_FC, z_az, qvel[da], v_az, f_az, ta + dist, P[i, P_MINV_AZ], h)
+            fr, f_az = -F, ta + dist - F
         if P[i, P_FE_ON] != 0.0:
-            z_el, _, F = _lugre(z_el, qvel[de], h, P[i, P_FE_FC], P[i, P_FE_DF], P[i, P_FE_IVS], P[i, P_FE_S0],
-                                P[i, P_FE_S1], P[i, P_FE_S2])
-            qfrc[de] = -F
+            z_el, F = _friction_midpoint(P, i, P_FE_FC, z_el, qvel[de], v_el, f_el, tau_el, P[i, P_MINV_EL], h)
+            qfrc[de], f_el = -F, tau_el - F
+        v_az, v_el = qvel[da], qvel[de]
         ctrl[I[I_U_AZ]] = ta
         qfrc[da] = dist + fr  # a torque on the fork acts on both hinges of the axis (they share it)
         qfrc[I[I_DOF_AZF]] = load * dist
@@ -145,6 +165,7 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
         sum_fr += fr
         sum_d += dist
     S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV] = lag, t, z_az, z_el, u
+    S[i, S_V_AZ], S[i, S_V_EL], S[i, S_F_AZ], S[i, S_F_EL] = v_az, v_el, f_az, f_el
     S[i, S_TAU_CMD], S[i, S_TAU_SAT], S[i, S_TAU_EL] = cmd, u, tau_el
     S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D] = sum_ta / n, sum_fr / n, sum_d / n
 
@@ -186,7 +207,7 @@ def _ctrl_torque(C, i, q_meas, q_d, dq_d):
     t = C[i, C_K] * C[i, C_TS]
     y = q_d - q_meas
     if C[i, C_F_ON] != 0.0:  # h_m_hat: the controller's LuGre model on the estimated velocity
-        C[i, C_Z], _, C[i, C_H_HAT] = _lugre(C[i, C_Z], dq_d - C[i, C_ED_HAT], C[i, C_TS], C[i, C_F_FC],
+        C[i, C_Z], _, C[i, C_H_HAT] = _lugre_model(C[i, C_Z], dq_d - C[i, C_ED_HAT], C[i, C_TS], C[i, C_F_FC],
                                              C[i, C_F_DF], C[i, C_F_IVS], C[i, C_F_S0], C[i, C_F_S1], C[i, C_F_S2])
     C[i, C_Y] = y
     if t < C[i, C_T_ON]:
@@ -443,6 +464,23 @@ def _readout(S, Ts, out):
 
 
 # ---------------------------------------------------------------------------------------------- Python side
+def _inverse_inertias(m) -> tuple[float, float]:
+    """The azimuth and elevation motors' accelerations per unit torque, at home: how a jump of their torque moves
+    the friction's midpoint velocity."""
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0) if m.nkey else mujoco.mj_resetData(m, d)
+    mujoco.mj_forward(m, d)
+    dofs = [int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in ("az_motor", "el_motor")]
+    out = []
+    for dof in dofs:
+        unit = np.zeros((1, m.nv))
+        unit[0, dof] = 1.0
+        x = np.empty_like(unit)
+        mujoco.mj_solveM(m, d, x, unit)
+        out.append(float(x[0, dof]))
+    return out[0], out[1]
+
+
 def check_memory(n: int, models: int, record: int = 0) -> float:
     """Refuse, before anything is allocated, an engine of ``n`` simulations on ``models`` models of its own,
     recording ``record`` periods, whose memory is beyond ``ADRC_MJ_MAX_MEMORY``
@@ -505,6 +543,9 @@ class MountEngine:
         m0 = self.models[0]
         self.h = float(m0.opt.timestep)
         self.P = np.array([plant_row(s) for s in self.scenarios])
+        for m in {id(m): m for m in self.models}.values():
+            rows = [i for i, mi in enumerate(self.models) if mi is m]
+            self.P[rows, P_MINV_AZ], self.P[rows, P_MINV_EL] = _inverse_inertias(m)
         if not stop_on_divergence:  # a bare plant (Mount) runs wherever its commands take it
             self.P[:, P_E_LIMIT] = math.inf
         self.n_substeps = int(self.P[0, P_NSUB])

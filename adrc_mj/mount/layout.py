@@ -12,18 +12,19 @@ import numpy as np
 # Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
 # computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and
 # elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation hold, reference, cost window,
-# divergence limit.
+# divergence limit, the motors' inverse inertias.
 (P_TS, P_H, P_NSUB, P_LIM, P_TAU_I, P_DELAY, P_D_AMP, P_D_W, P_D_PHASE, P_D_LOAD,
  P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
  P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
  P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
- P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, NP) = range(38)
-# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder
-# readings, the period's torques (means over its substeps), the reference at the end of the period, true error,
-# motor and load azimuth, running costs, status, noise read index.
-(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD, S_TAU_SAT, S_TAU_APPLIED,
- S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U, S_N_COST,
- S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(30)
+ P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, P_MINV_AZ, P_MINV_EL, NP) = range(40)
+# Plant state: time, period count, bristles, the motor velocities and the torques on them (but friction) one
+# physics step back (for the friction's midpoint velocity), current loop and the command still held by the delay, encoder readings, the period's torques
+# (means over its substeps), the reference at the end of the period, true error, motor and load azimuth, running
+# costs, status, noise read index.
+(S_T, S_K, S_Z_AZ, S_Z_EL, S_V_AZ, S_V_EL, S_F_AZ, S_F_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD,
+ S_TAU_SAT, S_TAU_APPLIED, S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U,
+ S_N_COST, S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I, NS) = range(34)
 # Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat; then its state:
 # period count, pending measurement, estimates, h_m_hat, the model's bristle, status.
 (C_KP, C_KD, C_J_HAT, C_T_ON, C_TAU_MAX, C_TS, C_F_ON, C_F_FC, C_F_DF, C_F_IVS, C_F_S0, C_F_S1, C_F_S2,
@@ -66,7 +67,8 @@ def plant_row(scn) -> np.ndarray:
            dist.phase, dist.load_share, *_lugre_row(mp.friction_az.params()), *_lugre_row(mp.friction_el.params()),
            enc.quantum, enc.subdiv_amplitude, 2.0 * math.pi / enc.subdiv_period, enc.noise_std, float(enc.delay),
            float(hold.enabled), hold.kp, hold.kd, hold.q_ref,
-           scn.reference.amplitude, scn.reference.omega, scn.t_from, scn.divergence_limit]
+           scn.reference.amplitude, scn.reference.omega, scn.t_from, scn.divergence_limit,
+           0.0, 0.0]  # the motors' inverse inertias: the engine's, from its model
     return np.array(row, dtype=np.float64)
 
 
