@@ -245,3 +245,52 @@ def test_agrees_with_mujoco_dcmotor_lugre(h, amp):
     assert err < 0.01 * P.Fs, f"max |F_ours - F_dcmotor| = {err:.3g} N m"
     # and the bristle states agree
     assert data.act[0] == pytest.approx(f.z, rel=0.01, abs=0.01 * P.Fs / P.s0)
+
+
+# ----------------------------------------------------------------------------- against MuJoCo's own LuGre
+def _native_scene(tmp_path, p: LuGreParams):
+    """The scene with MuJoCo's native LuGre (a passive dcmotor, ``input="none"``) on the azimuth motor."""
+    from adrc_mj.mount.params import model_path
+
+    mount = model_path("telescope_mount.xml").read_text().replace("</actuator>", f"""  <dcmotor name="az_lugre"
+        joint="az_motor" input="none" motorconst="0 0" resistance="1" damping="{p.s2}"
+        lugre="{p.s0} {p.s1} {p.Fc} {p.Fs} {p.vs}"/>
+  </actuator>""")
+    (tmp_path / "telescope_mount.xml").write_text(mount)
+    (tmp_path / "scene.xml").write_text(model_path("scene.xml").read_text())
+    return tmp_path / "scene.xml"
+
+
+@pytest.mark.parametrize("regime, amplitude, omega, periods", [
+    ("presliding", 1.0, 2 * math.pi, 2000),  # below Fc: the rotor stays on its bristles, ~7 urad
+    ("stick-slip", 3.2, 2 * math.pi, 2000),  # above Fs: it breaks away and sticks again each half period
+    ("reversals", 2.6, 0.4 * math.pi, 5000),  # the reference's slow reversals
+])
+def test_the_plants_lugre_path_agrees_with_mujocos_native_dcmotor_lugre(tmp_path, regime, amplitude, omega, periods):
+    """The same LuGre equations two ways: the engine's (qfrc_applied, the bristle outside MuJoCo, the force at each
+    step's midpoint) and MuJoCo's passive dcmotor (the bristle an activation state). Under one torque history the
+    engine's azimuth at the default step is within 3e-4 (of its peak) of MuJoCo's at a 16x finer step (measured:
+    1.0e-4, 4.5e-5, 1.9e-5; with the friction at each step's start instead, 1.6e-3, 2.9e-3, 2.8e-4), and MuJoCo's
+    own path converges to it: a fault in either parts them."""
+    from adrc_mj.mount.params import DisturbanceParams, Friction, MountParams
+    from adrc_mj.mount.plant import Mount
+
+    p = LuGreParams()
+    native = _native_scene(tmp_path, p)
+    quiet = dict(disturbance=DisturbanceParams(enabled=False), friction_el=Friction(enabled=False))
+
+    def azimuth(substeps, path, friction):
+        mt = Mount(MountParams(substeps=substeps, friction_az=friction, **quiet), model_path=path)
+        mt.reset()
+        q = np.empty(periods)
+        for k in range(periods):
+            mt.step(amplitude * math.sin(omega * k * 1e-3))
+            q[k] = mt.q
+        return q
+
+    fine = azimuth(32, native, Friction(enabled=False))
+    scale = np.abs(fine).max()
+    ours = azimuth(MountParams().substeps, None, Friction(lugre=p))
+    theirs = [azimuth(n, native, Friction(enabled=False)) for n in (2, 8)]
+    assert np.abs(ours - fine).max() / scale < 3e-4
+    assert np.abs(theirs[1] - fine).max() < np.abs(theirs[0] - fine).max() / 3  # MuJoCo's converges (first order)

@@ -5,7 +5,8 @@ import pytest
 
 from adrc_mj import OBSERVERS, replay_many, simulate
 from adrc_mj.core.metrics import ARCSEC, amplitude_spectrum
-from adrc_mj.core.paper import paper_row
+from adrc_mj.core.paper import paper_omega, paper_row
+from adrc_mj.mount.params import MountParams
 from adrc_mj.mount.replay import Diverged
 
 
@@ -85,3 +86,19 @@ def test_bad_mount_parameters_are_clear_errors():
         simulate("mount", "eso-three", 140.0)
     with pytest.raises(ValueError, match="t_from"):
         simulate("mount", "eso3", 140.0, {"T": 4.0})
+
+
+@pytest.mark.parametrize("scenario", ["mount", "mount-estimated"])
+def test_table3_is_converged_in_the_physics_step(scenario):
+    """Every Table 3 cell at the default step (Ts / mount.substeps) is within 1 % of its value at a 4x finer step,
+    but a run whose torque saturates (a limit cycle at the limit: AM RESO on the estimated mount, whose value over
+    steps is a spread, docs/mount.md)."""
+    n = MountParams().substeps
+    runs = [{"observer": o, "omega_o": paper_omega(o, "mount"), "overrides": {"mount.substeps": k}}
+            for k in (n, 4 * n) for o in OBSERVERS]
+    results = replay_many(runs, scenario=scenario)
+    for coarse, fine in zip(results[:6], results[6:]):
+        if coarse.status == "saturated":
+            continue
+        for cost in ("J_e", "J_u"):
+            assert coarse.costs[cost] == pytest.approx(fine.costs[cost], rel=0.01), (coarse.run["observer"], cost)
