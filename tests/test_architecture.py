@@ -138,3 +138,12 @@ def test_the_cache_stamp_covers_every_source_the_compiled_code_reads():
             for ref in func.__code__.co_names:  # globals, and attributes read off modules (layout.S_K)
                 needed |= defined.get(ref, set())
     assert sorted(needed - set(jit.COMPILED)) == []
+
+
+def test_the_wheel_installs_every_package():
+    """A non-editable install (CI's, a user's ``pip install .``) ships only the packages pyproject lists: a folder
+    left out imports from a clone and fails from the wheel."""
+    import tomllib
+    listed = set(tomllib.loads((ROOT.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    folders = {module_name(p) for p in ROOT.rglob("__init__.py") if "__pycache__" not in p.parts}
+    assert folders | {"adrc_mj.models", "adrc_mj.envs"} == listed
