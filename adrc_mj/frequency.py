@@ -11,7 +11,7 @@ them.
 
 The mount is analysed as its rigid-body axis: inertia ``J_hat`` (the rotor plus the load, 30 kg m^2), the
 viscous part ``s2`` of its LuGre friction and no stiffness, under the mount scenario's controller and
-``omega_r``, continuous in time. The 75 rad/s flexible mode is outside this model (the Bode figure marks
+``omega_r``, continuous in time. The axis's free (two-mass) mode is outside this model (the Bode figure marks
 it) and so is the 1 kHz sampling: the maps hold well below pi / Ts, and :attr:`LTI.omega_max` puts that bound a
 decade below, where the sample-and-hold's half-sample lag is 9 degrees. :mod:`analysis` has the sampled two-mass
 loop.
@@ -36,7 +36,6 @@ from adrc_mj.scenarios import get_scenario
 
 INPUTS = ("w", "tau_star")
 OUTPUTS = ("f_hat", "tau", "e")
-FLEX_MODE = 75.0  # rad/s: the vertical axis's two-mass mode (models/telescope_mount.xml), absent from the rigid model
 CHANNELS = (("w", "f_hat"), ("w", "tau"), ("tau_star", "e"))
 UNITS = {("w", "f_hat"): "(rad/s^2)/rad", ("w", "tau"): "N m/rad", ("tau_star", "e"): "rad/(N m)"}
 

@@ -41,8 +41,9 @@ class Request:
 def request(number: int, model=None, overrides: dict | None = None, seeds: int | None = None, tune: bool = False,
             expected: bool = False) -> Request:
     """A checked :class:`Request`. ``model`` (Table 3 only): ``identified`` (the committed fit, the default),
-    ``estimated`` (the hand estimates) or the path of an ``adrc-mj identify`` file. ``seeds``: how many noise seeds
-    (default 20 for Table 2, else 1)."""
+    ``estimated`` (the hand estimates), the NAME of another committed fit (``models/identified-NAME.json``: the
+    other hypothesis, the Luenberger-only fit) or the path of an ``adrc-mj identify`` file. ``seeds``: how many
+    noise seeds (default 20 for Table 2, else 1)."""
     if number not in TABLES:
         raise ValueError(f"table {number!r} is not allowed: the paper's tables are {', '.join(map(str, TABLES))}")
     scenario = TABLES[number]["scenario"]
@@ -66,11 +67,15 @@ def request(number: int, model=None, overrides: dict | None = None, seeds: int |
 
 
 def _mount_model(name):
+    from adrc_mj.mount.params import model_path
     from adrc_mj.mount.scenario import MOUNT_SCENARIOS, load_identified
 
     if name in ("identified", "estimated"):
         return MOUNT_SCENARIOS["mount" if name == "identified" else "mount-estimated"]
-    return load_identified(name)
+    try:
+        return load_identified(model_path(f"identified-{name}.json"))
+    except FileNotFoundError:
+        return load_identified(name)
 
 
 def rows(req: Request, progress=None):

@@ -1,58 +1,69 @@
-"""Identification: the unknowns' bounds, recovery of known parameters from synthetic costs, resume, the
-committed fits reproduce their own residuals."""
+"""Identification: the unknowns' boxes and priors, recovery of known parameters from synthetic costs, resume, the
+posterior sampler on a known density, the findings and the prediction score, the committed fits."""
 import json
+import math
 
 import numpy as np
 import pytest
 
-from adrc_mj.mount.identify import Problem, identify
+from adrc_mj.core.paper import paper_row
+from adrc_mj.mount.identify import (FIXED, HYPOTHESES, PARAMETERS, ROUNDING, Problem, findings, identify, laplace,
+                                    nominal, paper_targets, posterior, residual_names, scenario_overrides,
+                                    _prediction_scores)
 from adrc_mj.mount.params import model_path
 from adrc_mj.mount.replay import replay_many
-from adrc_mj.mount.identify import KEYS, UNKNOWNS, MountUnknowns
 from adrc_mj.mount.scenario import load_identified
 
 FIT = ["eso3", "reso"]
 FREE = ["dist_amplitude", "friction_level"]
-TRUTH = MountUnknowns(dist_amplitude=0.5, friction_level=1.2)
+TRUTH = {"dist_amplitude": 0.5, "friction_level": 1.2}
+QUICK = dict(fit=FIT, free=FREE, T=6.0, qualitative=False)
 
 
-@pytest.mark.parametrize("name", list(UNKNOWNS))
-def test_every_unknown_has_a_search_box_and_only_physics_bounds_its_value(name):
-    u = UNKNOWNS[name]
-    assert u.low <= u.nominal <= u.high and u.reason
-    with pytest.raises(ValueError, match=name):
-        MountUnknowns(**{name: True})
-    with pytest.raises(ValueError, match=KEYS[name].rpartition(".")[2]):
-        MountUnknowns(**{name: -1.0}).scenario()  # no unknown may be negative
+@pytest.mark.parametrize("name", list(PARAMETERS))
+def test_every_parameter_has_a_box_around_its_prior_and_a_reason(name):
+    p = PARAMETERS[name]
+    assert p.low < p.centre < p.high and p.reason and (p.width is None or p.width > 0)
+    for value in (p.low, p.centre, p.high):
+        assert p.from_fit(p.to_fit(value)) == pytest.approx(value, rel=1e-12)
+    assert p.from_fit(p.to_fit(p.high) + 1.0) == p.high  # a step past the box stays in it
 
 
-def test_a_value_outside_the_search_box_is_still_a_mount():
-    assert MountUnknowns(J=50.0).scenario().mount.axis.J == 50.0  # the box is the fit's, not physics' (J: 27-33)
+def test_the_unknowns_map_onto_the_scenarios_keys():
+    values = {**nominal(), "omega_c": 20.0, "zeta_c": 0.8, "delay": 0.25}
+    keys = scenario_overrides(values)
+    assert keys["controller.kp"] == 400.0 and keys["controller.kd"] == pytest.approx(32.0)
+    assert keys["mount.delay"] == pytest.approx(2.5e-4) and keys["mount.axis.J"] == FIXED["J"].value
+    scn = Problem().scenario(Problem().x0)
+    assert scn.mount.axis.mode == pytest.approx(HYPOTHESES["mode-75"][0]) and scn.mount.encoder.noise_std == 0.0
+    assert all(f.reason for f in FIXED.values()) and not set(FIXED) & set(PARAMETERS)
 
 
-def _synthetic_targets(T=6.0):
-    pb = Problem(fit=FIT, free=FREE, T=T)
-    results = replay_many(pb.runs(TRUTH))
+def _synthetic_targets():
+    pb = Problem(**QUICK)
+    x = [PARAMETERS[n].to_fit(TRUTH[n]) for n in FREE]
+    results = replay_many(pb.runs(x))
     return {o: {"omega_o": pb.targets[o]["omega_o"], "J_e": r.costs["J_e"], "J_u": r.costs["J_u"]}
             for o, r in zip(FIT, results)}
 
 
 def test_identification_recovers_known_parameters_from_their_costs():
     targets = _synthetic_targets()
-    pb = Problem(fit=FIT, free=FREE, T=6.0, targets=targets, use_prior=False)
-    out = identify(pb, maxiter=8, popsize=5, starts=1, progress=False)
-    found = pb.unknowns(out["best"]["x"])
-    assert found.friction_level == pytest.approx(TRUTH.friction_level, rel=0.02)
-    assert found.dist_amplitude == pytest.approx(TRUTH.dist_amplitude, rel=0.15)
+    pb = Problem(**QUICK, targets=targets, use_prior=False)
+    out = identify(pb, draws=8, starts=2, progress=False)
+    found = pb.values(out["best"]["x"])
+    assert found["friction_level"] == pytest.approx(TRUTH["friction_level"], rel=0.02)
+    assert found["dist_amplitude"] == pytest.approx(TRUTH["dist_amplitude"], rel=0.15)
     assert out["best"]["loss"] < 0.05  # the costs are reproduced to well under a percent
+    assert out["search"]["converged"] and out["search"]["starts_at_best"] == 2
 
 
-@pytest.mark.parametrize("kill_at", [3, 7])  # during the evolution, during the least-squares polish
+@pytest.mark.parametrize("kill_at", [3, 7])  # in the first search, in the second
 def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path, kill_at):
     targets = _synthetic_targets()
-    kw = dict(fit=FIT, free=FREE, T=6.0, targets=targets)
-    whole = identify(Problem(**kw, log=tmp_path / "a.jsonl"), maxiter=3, popsize=3, starts=1, polish_nfev=2,
-                     progress=False)
+    kw = dict(**QUICK, targets=targets)
+    search = dict(draws=4, starts=2, polish_nfev=3, progress=False)
+    whole = identify(Problem(**kw, log=tmp_path / "a.jsonl"), **search)
     log = tmp_path / "b.jsonl"
     first = Problem(**kw, log=log)
     calls = []
@@ -65,16 +76,16 @@ def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path, kill_
 
     first.evaluate = interrupted
     with pytest.raises(KeyboardInterrupt):
-        identify(first, maxiter=3, popsize=3, starts=1, polish_nfev=2, progress=False)
+        identify(first, **search)
     with open(log, "a") as fh:
         fh.write('{"x": [0.1, ')  # a line cut short by the kill
     again = Problem(**kw, log=log)
     known = len(again.cache)
-    resumed = identify(again, maxiter=3, popsize=3, starts=1, polish_nfev=2, progress=False)
+    resumed = identify(again, **search)
     assert known > 0 and again.evaluations < resumed["evaluations"]  # the log's evaluations were not redone
     assert resumed["best"]["x"] == whole["best"]["x"] and resumed["best"]["loss"] == whole["best"]["loss"]
     with pytest.raises(ValueError, match="another identification"):
-        Problem(fit=["eso3"], free=FREE, T=6.0, targets=targets, log=log)
+        Problem(fit=["eso3"], free=FREE, T=6.0, qualitative=False, targets=targets, log=log)
 
 
 def test_bad_problems_are_clear_errors(tmp_path):
@@ -82,35 +93,127 @@ def test_bad_problems_are_clear_errors(tmp_path):
         Problem(free=["stiffness"])
     with pytest.raises(ValueError, match="--fit observer"):
         Problem(fit=["eso7"])
-    with pytest.raises(ValueError, match="folder"):
+    with pytest.raises(ValueError, match="regular file"):
         Problem(fit=FIT, log=tmp_path)
+    with pytest.raises(ValueError, match="hypothesis='mode-90' is not allowed"):
+        Problem(hypothesis="mode-90")
+    with pytest.raises(ValueError, match="fixed=\\['stiffness'\\] are no unknowns"):
+        Problem(fixed={"stiffness": 1.0})
 
 
-@pytest.mark.parametrize("name", ["identified.json", "identified-luenberger.json"])
-def test_the_committed_fits_reproduce_their_own_residuals(name):
+class _Gaussian:
+    """A stand-in for Problem whose loss is a known Gaussian's, to check the sampler against it."""
+
+    def __init__(self, mean, cov):
+        self.mean, self.inv = np.asarray(mean), np.linalg.inv(cov)
+        self.lower, self.upper = self.mean - 50.0, self.mean + 50.0
+
+    def evaluate(self, X):
+        X = np.atleast_2d(X)
+        return [{"x": list(x), "loss": 0.5 * float((x - self.mean) @ self.inv @ (x - self.mean)), "costs": {}}
+                for x in X]
+
+
+def test_the_posterior_sampler_draws_a_known_density():
+    mean, cov = np.array([1.0, -2.0]), np.array([[0.04, 0.018], [0.018, 0.09]])
+    post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=4000, seed=3, progress=False)
+    chain = np.array([r["x"] for r in post["chain"]])
+    assert 0.3 < post["acceptance"] < 0.95 and post["accepted"] <= post["distinct"] <= post["accepted"] + 1
+    assert np.allclose(chain.mean(axis=0), mean, atol=0.03)
+    assert np.allclose(np.cov(chain.T), cov, rtol=0.2, atol=0.004)
+
+
+def test_findings_say_what_the_costs_show():
+    esos = {o: {"J_e": 2.6e-6, "J_u": 6.4, "status": "ok"} for o in ("eso3", "eso5", "am-eso3", "am-eso5")}
+    costs = {**esos, "reso": {"J_e": 1.2e-6, "J_u": 6.7, "status": "ok"},
+             "am-reso": {"J_e": 1.5e-6, "J_u": 6.5, "status": "ok"}, "destabilised": True}
+    f = findings(costs)
+    assert all(f.values()) and len(f) == 4
+    worse = findings({**costs, "reso": {"J_e": 2.0e-6, "J_u": 6.7, "status": "ok"}, "destabilised": False,
+                      "am-eso5": {"J_e": 3.2e-6, "J_u": 4.0, "status": "ok"}})
+    assert not any(worse.values())
+
+
+def test_the_prediction_scores_against_the_naive_baseline():
+    table = {o: {"fitted": not o.startswith("am-"), "paper_J_e": paper_row(3, o)["J_e_1e-6"] * 1e-6,
+                 "paper_J_u": paper_row(3, o)["J_u"]} for o in ("eso3", "am-eso3")}
+    table["am-eso3"].update(J_e=2.56e-6 * math.exp(0.1), J_u=6.1)
+    scores = _prediction_scores(table)
+    assert scores["model"] == pytest.approx(0.01) and scores["held_out"] == ["am-eso3"]
+    naive = math.log(2.60 / 2.56) ** 2 + math.log(6.39 / 6.10) ** 2  # eso3's paper row for am-eso3's
+    assert scores["naive_baseline"] == pytest.approx(naive) and scores["predicts"] == (0.01 < naive)
+
+
+def test_a_rounding_draw_stays_within_the_printed_digits():
+    printed = paper_targets()
+    draws = [paper_targets(rounding_seed=s) for s in (0, 1)]
+    for o, row in printed.items():
+        for d in draws:
+            assert abs(d[o]["J_e"] - row["J_e"]) <= ROUNDING * 1e-6 + 1e-18
+            assert abs(d[o]["J_u"] - row["J_u"]) <= ROUNDING + 1e-12
+    assert draws[0] != draws[1] and paper_targets(rounding_seed=0) == draws[0]
+
+
+def _committed(name):
     try:
         path = model_path(name)
     except FileNotFoundError:
         pytest.skip(f"models/{name} is not committed yet")
-    data = json.loads(path.read_text())
-    pb = Problem(fit=data["fit"], free=data["free"], T=data["fit_T"])
-    x = MountUnknowns(**data["unknowns"]).vector()[[list(UNKNOWNS).index(n) for n in data["free"]]]
+    return path, json.loads(path.read_text())
+
+
+@pytest.mark.parametrize("name", ["identified.json", "identified-mode-free.json", "identified-luenberger.json"])
+def test_the_committed_fits_reproduce_their_own_residuals(name):
+    path, data = _committed(name)
+    pb = Problem(fit=data["fit"], free=data["free"], hypothesis=data["hypothesis"], T=data["T"])
+    x = [PARAMETERS[n].to_fit(data["unknowns"][n]) for n in data["free"]]
     row = pb.evaluate([x])[0]
-    # bit for bit on the machine that made the file; on another CPU (its libm and fused multiply-adds) the
-    # friction-driven costs move by up to 0.5 %, a twentieth of the data's scatter (SIGMA): measured on an AMD
-    # EPYC against the machine that made the fit, the loss by 0.06 % and the worst residual by 0.05
+    # bit for bit on the machine that made the file; another CPU (its libm and fused multiply-adds) moves the
+    # friction-driven costs by a fraction of a percent, a twentieth of the data's scatter (SIGMA)
     assert row["loss"] == pytest.approx(data["loss"], rel=5e-3)
     assert np.allclose(row["residuals"], list(data["residuals"].values()), rtol=0, atol=0.1)
+    assert residual_names(pb) == list(data["residuals"])
     scn = load_identified(path)
-    assert scn.mount.axis.mode == data["unknowns"]["mode"] and scn.controller.kp == data["unknowns"]["kp"]
+    assert scn.mount.axis.mode == data["unknowns"]["mode"] and scn.controller.kp == data["overrides"]["controller.kp"]
+
+
+@pytest.mark.parametrize("name", ["identified.json", "identified-mode-free.json"])
+def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
+    _, data = _committed(name)
+    opt = data["optimiser"]
+    assert opt["search"]["converged"]
+    post = data["posterior"]
+    assert post["distinct"] >= 200 and 0.1 < post["acceptance"] < 0.95 and len(post["samples"]) == post["proposals"]
+    assert len(data["laplace"]["singular_values"]) == len(data["free"]) and data["sigma_hat"] > 0
+
+
+@pytest.mark.slow
+def test_a_repolish_from_the_committed_optimum_lowers_its_loss_by_under_a_percent(tmp_path):
+    _, data = _committed("identified.json")
+    pb = Problem(fit=data["fit"], free=data["free"], hypothesis=data["hypothesis"], T=data["T"])
+    x = [PARAMETERS[n].to_fit(data["unknowns"][n]) for n in data["free"]]
+    again = identify(pb, start=x, polish_nfev=4, progress=False)
+    assert again["best"]["loss"] >= 0.99 * data["loss"]
 
 
 @pytest.mark.slow
 def test_the_dask_backend_gives_the_local_numbers():
     pytest.importorskip("dask.distributed")
     from adrc_mj.core.backends import parallel_backend
-    x = Problem(fit=FIT, free=FREE, T=5.5).x0
-    local = Problem(fit=FIT, free=FREE, T=5.5).evaluate([x, x + 0.05])
+    x = Problem(**QUICK).x0
+    local = Problem(**QUICK).evaluate([x, x + 0.05])
     with parallel_backend("dask", None, 2):
-        remote = Problem(fit=FIT, free=FREE, T=5.5, backend="dask").evaluate([x, x + 0.05])
+        remote = Problem(**QUICK, backend="dask").evaluate([x, x + 0.05])
     assert [r["residuals"] for r in remote] == [r["residuals"] for r in local]
+
+
+def test_laplace_reads_the_jacobian_in_prior_units():
+    pb = Problem(**QUICK, targets=_synthetic_targets())
+    x = [PARAMETERS[n].to_fit(TRUTH[n]) for n in FREE]
+    lap = laplace(pb, x)
+    J = np.array(lap["jacobian"])
+    assert np.allclose(np.array(lap["covariance"]) @ (J.T @ J), np.eye(len(FREE)), atol=1e-6)
+    widths = np.array([PARAMETERS[n].width for n in FREE])
+    data = [i for i, n in enumerate(lap["residual_names"]) if not n.startswith("prior ")]
+    assert np.allclose(lap["singular_values"], np.linalg.svd(J[data] * widths, compute_uv=False))
+    assert 0 < lap["effective_parameters"] <= len(FREE) + 1e-9

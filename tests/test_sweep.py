@@ -187,3 +187,9 @@ def test_mount_runs_are_one_batch_with_the_numbers_of_single_runs(tmp_path):
         row = rows[(r.observer, r.omega_o)]
         assert row["status"] == single["status"] and row.get("J_e") == single.get("J_e")
     assert rows[("am-reso", 200.0)]["status"] == "unstable"
+
+
+def test_a_grid_runs_each_point_once():
+    runs = grid("sim-clean", ["eso3", "eso3"], [80.0, 90.0, 80], [0, 0, 1], {"T": ["10", "10.0", 10]})
+    assert len(runs) == len({r.key for r in runs}) == 1 * 2 * 2 * 1
+    assert parse_omegas("80,80") == [80.0, 80.0] and len(grid("sim-clean", ["eso3"], parse_omegas("80,80"), [0])) == 1

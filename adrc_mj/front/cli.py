@@ -303,31 +303,43 @@ def cmd_identify(args):
     """Fit the mount's unknowns to Table 3 and the paper's findings; the fit file, and a JSON Lines log to resume."""
     from adrc_mj.core.backends import BACKENDS, check_jobs, parallel_backend
     from adrc_mj.core.files import atomic_path
-    from adrc_mj.mount.identify import Problem, identify, report
+    from adrc_mj.mount import identify as ident
 
     if args.backend not in BACKENDS:
         raise ValueError(f"--backend {args.backend!r} is not allowed: one of {', '.join(BACKENDS)}")
     check_jobs(args.jobs, args.address)
     fit = [o.strip() for o in args.fit.split(",") if o.strip()]
-    free = [n.strip() for n in args.free.split(",") if n.strip()] if args.free else None
+    free = [n.strip() for n in args.free.split(",") if n.strip()] if args.free is not None else None
+    targets = ident.paper_targets(fit, args.rounding) if args.rounding is not None else None
+    start = None
+    if args.start is not None:  # a local refit from another fit's optimum
+        from adrc_mj.mount.scenario import load_identified
+        load_identified(args.start)  # a file that is no fit fails here, naming it
+        start = json.loads(open(args.start).read())["unknowns"]
     log = args.log or (os.path.splitext(args.out)[0] + ".log.jsonl")
-    problem = Problem(fit=fit, free=free, log=log, backend=args.backend)
-    print(f"identify: fitting {', '.join(problem.free)} to Table 3's {', '.join(fit)}; every evaluation in {log} "
-          f"(rerun the same command to resume)", file=sys.stderr, flush=True)
+    problem = ident.Problem(fit=fit, free=free, hypothesis=args.hypothesis, targets=targets, log=log,
+                            backend=args.backend)
+    x_start = None if start is None else [ident.PARAMETERS[n].to_fit(start[n]) for n in problem.free]
+    print(f"identify: fitting {', '.join(problem.free)} to Table 3's {', '.join(fit)} under {args.hypothesis}; every "
+          f"evaluation in {log} (rerun the same command to resume)", file=sys.stderr, flush=True)
     try:
         with contextlib.ExitStack() as stack:
-            if args.backend != "local":  # locally the compiled engine threads over each generation by itself
+            if args.backend != "local":  # locally the compiled engine threads over each batch by itself
                 stack.enter_context(parallel_backend(args.backend, args.address, args.jobs))
-            result = identify(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
-                              progress=not args.no_progress)
-            out = report(problem, result)
+            result = ident.identify(problem, draws=args.draws, starts=args.starts, seed=args.seed,
+                                    polish_nfev=args.jacobians, start=x_start, progress=not args.no_progress)
+            lap = ident.laplace(problem, result["best"]["x"])
+            post = ident.posterior(problem, result["best"]["x"], lap["covariance"], proposals=args.posterior,
+                                   seed=args.seed + 1, progress=not args.no_progress) if args.posterior else None
+            out = ident.report(problem, result, lap, post)
     except KeyboardInterrupt:
         print(f"\nadrc-mj: interrupted; the evaluations so far are in {log}: the same command resumes",
               file=sys.stderr)
         raise
+    out["optimiser"]["command"] = " ".join(["adrc-mj", *sys.argv[1:]]) if sys.argv else ""
     with atomic_path(args.out) as part:
         part.write_text(json.dumps(out, indent=1))
-    print(json.dumps({k: out[k] for k in ("unknowns", "loss", "table3")}, indent=1))
+    print(json.dumps({k: out[k] for k in ("unknowns", "loss", "data_loss", "sigma_hat", "findings")}, indent=1))
 
 
 class _Help(argparse.HelpFormatter):
@@ -426,7 +438,9 @@ def _main(argv):
     p.add_argument("--expected", action="store_true",
                    help="expected costs and one-run std in closed form (no Monte Carlo)")
     p.add_argument("--model", default=None,
-                   help="Table 3's mount: identified, estimated, or an adrc-mj identify file (default: identified)")
+                   help="Table 3's mount: identified, estimated, another committed fit by name (mode-free, "
+                        "mode-75, luenberger: models/identified-NAME.json) or an adrc-mj identify file (default: "
+                        "identified)")
     common(p, seeds_default="20 for Table 2, else 1")
     p.set_defaults(func=cmd_table)
 
@@ -488,7 +502,10 @@ def _main(argv):
     p = sub.add_parser("identify", help="fit the mount's unknown parameters to the paper's Table 3 and findings")
     p.add_argument("--fit", default=",".join(TABLES[3]["rows"]),
                    help="observers whose Table 3 rows are fitted (default all six; eso3,eso5,reso holds the AM rows out)")
-    p.add_argument("--free", default=None, help="unknowns to fit, N[,N...] (default: all of scenarios.UNKNOWNS)")
+    p.add_argument("--free", default=None,
+                   help="unknowns to fit, N[,N...] (default: all of adrc_mj.mount.identify.PARAMETERS)")
+    p.add_argument("--hypothesis", default="mode-75", choices=["mode-75", "mode-free"],
+                   help="the free mode's prior: near 75 rad/s (the card's and the paper's reading) or free")
     p.add_argument("--out", required=True, help="the identification file (JSON), e.g. models/identified.json")
     p.add_argument("--log", default=None, help="JSON Lines log of every evaluation (default: OUT with .log.jsonl)")
     p.add_argument("--backend", default="local",
@@ -496,9 +513,14 @@ def _main(argv):
                         "64 replays per task)")
     p.add_argument("--address", default=None, help="a running Dask scheduler or Ray head (default: start one here)")
     p.add_argument("--jobs", type=int, default=None, help="workers of a cluster started here (default: one per core)")
-    p.add_argument("--maxiter", type=int, default=30, help="differential-evolution generations")
-    p.add_argument("--popsize", type=int, default=3, help="population per free parameter")
-    p.add_argument("--seed", type=int, default=0, help="the optimiser's seed")
+    p.add_argument("--draws", type=int, default=64, help="the first look: draws from the priors, one batch")
+    p.add_argument("--starts", type=int, default=3, help="local searches, from the best draws")
+    p.add_argument("--jacobians", type=int, default=16, help="Jacobians each local search may take at most")
+    p.add_argument("--posterior", type=int, default=480, help="posterior proposals (0: none)")
+    p.add_argument("--rounding", type=int, default=None,
+                   help="fit Table 3 with each cell moved within its printed rounding, by this seed's draw")
+    p.add_argument("--start", default=None, help="an identification file: refit locally from its optimum")
+    p.add_argument("--seed", type=int, default=0, help="the seed of the starts' and the posterior's draws")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_identify)
 

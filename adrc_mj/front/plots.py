@@ -188,18 +188,17 @@ def sweep_figure(rows, path, title=None):
 
 
 def _marks(scn) -> dict:
-    from adrc_mj.frequency import FLEX_MODE
     from adrc_mj.mount.scenario import MountScenario
     marks = {scn.observer.omega_r: ["omega_r"]}
-    if isinstance(scn, MountScenario):
+    if isinstance(scn, MountScenario):  # the scenario's own free mode: each identification puts it elsewhere
         marks.setdefault(scn.mount.disturbance.omega, []).append("disturbance")
-        marks.setdefault(FLEX_MODE, []).append("flexible mode")
+        marks.setdefault(round(scn.mount.axis.mode, 1), []).append("free mode")
     return {w: f"{', '.join(names)} {w:g}" for w, names in marks.items()}
 
 
 def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | None = None):
     """Magnitude and phase of w -> f_hat, w -> tau and tau* -> e for every observer (paper omega_o), with
-    omega_r (and for the mount the disturbance and the flexible mode) marked; by default from 0.1 rad/s up to
+    omega_r (and for the mount the disturbance and the axis's free mode) marked; by default from 0.1 rad/s up to
     1e4 rad/s or the model's ``omega_max``, whichever is lower."""
     from adrc_mj.frequency import CHANNELS, UNITS, freqresp, loop_lti, omega_grid
     from adrc_mj.mount.scenario import MountScenario
@@ -235,7 +234,7 @@ def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | N
     _legend(fig, axes[0, 0])
     if isinstance(scn, MountScenario):
         model = (f"rigid axis (J=J_hat, viscous s2), continuous: valid well below pi/Ts,\nup to omega_max = "
-                 f"pi/(10 Ts) = {ltis[0].omega_max:.0f} rad/s; the flexible mode is not modelled")
+                 f"pi/(10 Ts) = {ltis[0].omega_max:.0f} rad/s; the free mode is not modelled")
     else:
         model = "linear plant, continuous"
     fig.suptitle(f"{scn.name}: regulated closed loop, controller on; {model}", fontsize=9)

@@ -1,25 +1,40 @@
-"""Identify the mount's unknowns (:data:`UNKNOWNS`) from the paper's experiment.
+"""Identify the mount's unknowns from the paper's experiment: Table 3 and the paper's findings about AM RESO.
 
-The data are Table 3 (J_e and J_u of each observer at the authors' omega_o) and two qualitative findings about
-AM RESO: at omega_o = 450 it works, with a closed-loop peak of the error spectrum near 75 rad/s, and for some
-other gains it destabilises the loop. The residuals, in units of their scatter:
+**The data.** Table 3's J_e and J_u of each observer at the authors' omega_o (12 numbers, printed to two decimals),
+and two findings: AM RESO at omega_o = 450 works, its error spectrum peaking "around 75 rad/s", and for some other
+gains it destabilises the loop. The residuals, in units of their scatter:
 
-* ``log(J_model / J_paper) / SIGMA`` for every J_e and J_u of the fitted observers (a run that does not finish
-  counts :data:`FAIL` per cell);
-* the distance of AM RESO's error-spectrum peak (largest amplitude in 50-110 rad/s, t >= t_from) from the band
-  70-80 rad/s, over 2.5 rad/s;
-* 2 if AM RESO at neither probe bandwidth (:data:`PROBES`, where the observer alone is stable) destabilises:
-  diverges, saturates, or triples its J_e at 450; else 0;
-* the prior, ``(x - x_nominal) / prior`` per unknown in its fitted coordinate (log where marked).
+* ``log(J_model / J_paper) / SIGMA`` for every J_e and J_u of the fitted observers, over the replay's own window
+  (T = 20 s, t >= 5 s: what Table 3 reports); a run that does not finish counts :data:`FAIL` per cell, and no cell
+  counts more (a limit cycle at the torque limit would otherwise weigh as a hundred failures);
+* how far AM RESO's error spectrum is from peaking around 75 rad/s: ``log(A_range / A_band) / log 2``, with
+  ``A_range`` its largest amplitude in 50-110 rad/s and ``A_band`` in 70-80 (0 when the peak is in the band; one
+  sigma when the band's largest is half the range's, a peak no longer seen "around 75");
+* how far AM RESO is from destabilising at either probe bandwidth (:data:`PROBES`, where the observer alone is
+  stable): 0 if a probe diverges or saturates, else ``2 log(3 J_e,450 / J_e,probe) / log 3`` for the larger
+  probe J_e, floored at 0 (destabilised: J_e tripled), 2 where the probes' J_e are the one at 450.
 
-The loss is half their sum of squares. The optimiser is scipy's ``differential_evolution`` (bounded, a
-population, so in effect many starts; the nominal model is one of its members), each generation one batch of
-replays on the compiled engine, then ``least_squares`` (trust region reflective, bounded) from the best three
-distinct members, its finite-difference Jacobian one batch too. Replays run :data:`FIT_T` = 10 s during the fit
-(t >= 5 s is one period of the reference: the costs differ by 1-3 % from 20 s runs, well inside SIGMA); the
-reported model is re-run at the scenario's own 20 s. Every evaluation is appended to a JSON Lines log: a killed
-identification reruns the same optimiser path and takes each known evaluation from the log, so it resumes to the
-same result.
+Both findings are measured continuously: a peak's frequency or a yes/no jumps between parameter vectors a step
+apart, and a local search reads such a jump as a slope of thousands.
+* the priors of :data:`PARAMETERS`, ``(x - centre) / width`` in the fitted coordinate (log where marked), each
+  from physics or the paper; a parameter with no prior (``width`` None) is flat within its box.
+
+The loss is half their sum of squares. Four unknowns the data cannot determine are held at physical values
+(:data:`FIXED`, each with its reason). The mount's free (two-mass) mode has two readings (:data:`HYPOTHESES`): the
+card's and the paper's (the structure resonates near 75 rad/s), a prior of 5 % around 75; or free, flat in 6-24 Hz.
+
+**The search.** ``least_squares`` (trust region reflective, bounded) to its tolerances from the priors' centres
+and from draws from the priors, its finite-difference Jacobian one batch of replays on the compiled engine; the
+best is the fit, and how many starts reach it says whether there is one basin. How each ended is recorded.
+
+**The uncertainty.** The Gauss-Newton (Laplace) covariance at the optimum, the singular values of the Jacobian in
+prior units and the parameter combinations they belong to; and a sampled posterior by independence
+Metropolis-Hastings: proposals from a Student t around the optimum with the Laplace covariance inflated, all
+evaluated as one batch (they do not depend on the chain), then accepted or rejected in order. Its size, acceptance
+and distinct samples are recorded, and each of the paper's findings is evaluated on every sample.
+
+Every evaluation is appended to a JSON Lines log: a killed identification reruns the same path (the search, the
+proposals) and takes each known evaluation from the log, so it resumes to the same result.
 """
 from __future__ import annotations
 
@@ -40,141 +55,175 @@ from adrc_mj.core.validation import check_number, check_time
 from adrc_mj.mount.replay import SECONDS_PER_PERIOD, replay_chunks, replay_many
 from adrc_mj.mount.scenario import ESTIMATED, MountScenario
 
-@dataclass(frozen=True)
-class Unknown:
-    """One parameter of the experiment that the paper does not give: its nominal value, physical bounds, the
-    prior's width (in the fitted coordinate: log for ``log=True``, else the value itself) and why."""
+SIGMA = 0.1
+FAIL = 10.0
+PROBES = (380.0, 600.0)
+PROBE_T = 8.0  # s: a destabilised loop shows within it; its J_e is over t >= 5 s, as at 450
+PEAK_BAND = (70.0, 80.0)
+PEAK_SEARCH = (50.0, 110.0)
+#: the paper's rounding: every cell of Table 3 is printed to two decimals
+ROUNDING = 0.005
+#: a search reaches the best when its loss is within 1 % or this of it (a likelihood ratio of 0.9: no difference)
+AT_BEST = 0.1
 
-    nominal: float
+
+@dataclass(frozen=True)
+class Parameter:
+    """An unknown the identification fits: its search box ``[low, high]``, its prior (a normal in the fitted
+    coordinate, log where ``log``; ``width`` None: flat within the box), its unit and the prior's reason."""
+
     low: float
     high: float
-    prior: float
+    centre: float
+    width: float | None
     log: bool
+    unit: str
     reason: str
 
+    def to_fit(self, value: float) -> float:
+        return math.log(value) if self.log else value
 
-#: Every parameter of the experiment's replay that the paper does not give (issue 10), with its bounds and prior.
-UNKNOWNS = {
-    "J": Unknown(30.0, 27.0, 33.0, 0.05, True,
-                 "total vertical inertia (kg m^2): the authors identified J_hat = 30; an identification of a large "
-                 "mount is good to about 10 %"),
-    "load_share": Unknown(0.2, 0.16, 0.6, 0.5, True,
-                          "share of the inertia past the compliance (fork and tube): at least the fork's own parts "
-                          "(4.03 kg m^2, 0.15 of the least J); a direct-drive rotor and turntable usually carry "
-                          "most of a fork mount's azimuth inertia"),
-    "mode": Unknown(75.0, 40.0, 150.0, 0.5, True,
-                    "free (two-mass) mode of the vertical axis (rad/s): 6-24 Hz brackets 0.5 m class fork mounts; "
-                    "the paper's 75 rad/s is a closed-loop error peak, not this mode"),
-    "zeta": Unknown(0.03, 0.005, 0.2, 1.0, True,
-                    "damping ratio of that mode: 0.5-5 % is usual for bolted steel structures, up to 20 % with "
-                    "bearing and cable damping"),
-    "dist_amplitude": Unknown(0.2, 0.02, 2.0, 1.0, True,
-                              "amplitude of the 46.9 rad/s disturbance (N m): its source is unknown; 1-100 % of "
-                              "the Coulomb friction torque"),
-    "dist_load_share": Unknown(0.0, 0.0, 1.0, 0.5, False,
-                               "share of the disturbance that acts on the load (past the compliance) rather than "
-                               "on the motor: 0 for motor torque ripple, 1 for wind or tube-mounted machinery"),
-    "noise_std": Unknown(0.0, 0.0, 5e-8, 2.5e-8, False,
-                         "encoder noise (rad RMS): the paper found the experiment consistent with noise-free "
-                         "simulation; a 32-bit encoder's quantum is 1.5e-9 rad, interpolation noise rarely tops "
-                         "5e-8"),
-    "delay": Unknown(0.0, 0.0, 1.0, 0.5, False,
-                     "computation delay as a fraction of the 1 ms sample: 0 for a command applied at once, 1 for a "
-                     "full sample of computation and communication"),
-    "tau_i": Unknown(0.0, 0.0, 1e-3, 5e-4, False,
-                     "current-loop time constant (s): the paper calls the current loop much faster than the "
-                     "mechanics and neglects it; a PI current loop of a large torque motor closes within 1 ms"),
-    "friction_level": Unknown(1.0, 0.7, 1.4, 0.15, True,
-                              "the mount's Coulomb, static and bristle friction relative to the controller's LuGre "
-                              "model: a model identified on another day is good to about 20 %"),
-    "friction_viscous": Unknown(1.0, 0.3, 3.0, 0.5, True,
-                                "the mount's viscous friction relative to the model's s2: at 3.6e-4 rad/s it is "
-                                "hard to identify, so a factor of 3 either way"),
-    "kp": Unknown(4.0, 1.0, 400.0, 1.5, True,
-                  "the experiment's kp (unpublished): error poles from 1 to 20 rad/s, below the 46.9 rad/s "
-                  "disturbance and the observers; nominal the paper's simulation value"),
-    "kd": Unknown(4.0, 1.0, 40.0, 1.0, True,
-                  "the experiment's kd (unpublished), same reasoning; nominal the paper's simulation value"),
+    def from_fit(self, x: float) -> float:
+        return min(max(math.exp(x) if self.log else x, self.low), self.high)  # exp(log(high)) may round past it
+
+
+#: every unknown the identification fits, with its prior's physical reason
+PARAMETERS = {
+    "friction_level": Parameter(
+        0.5, 2.0, 1.0, 0.2, True, "",
+        "the mount's LuGre torques (Fc, Fs, s0, s1) against the controller's model of them: a model identified on "
+        "another day (Piasek et al. 2019) is good to about 20 %"),
+    "dist_amplitude": Parameter(
+        0.01, 2.0, 0.2, 1.0, True, "N m",
+        "the 46.9 rad/s disturbance the paper saw, of unknown source: a factor of e either way of a tenth of the "
+        "Coulomb torque"),
+    "omega_c": Parameter(
+        1.0, 100.0, 10.9, 0.55, True, "rad/s",
+        "the experiment's PD bandwidth (kp = omega_c^2, kd = 2 zeta_c omega_c; unpublished): main-drive position "
+        "loops of telescopes close at 1-3 Hz, the prior's one-sigma range"),
+    "zeta_c": Parameter(
+        0.3, 3.0, 1.0, 0.5, True, "",
+        "the PD's damping ratio: critical damping, a factor of 1.6 either way"),
+    "mode": Parameter(
+        38.0, 150.0, 75.0, None, True, "rad/s",
+        "the azimuth's free (two-mass) mode: 6-24 Hz brackets 0.5 m class fork mounts; its prior is the "
+        "hypothesis's (HYPOTHESES)"),
+    "zeta": Parameter(
+        0.002, 0.2, 0.02, 0.8, True, "",
+        "that mode's damping ratio: 0.5-5 % is usual for bolted steel structures"),
+    "load_share": Parameter(
+        0.15, 0.6, 0.25, 0.4, True, "",
+        "the share of the axis's inertia past the compliance (fork and tube): at least the fork's own parts (0.14 "
+        "of 30 kg m^2); a direct-drive rotor and turntable carry most of a fork mount's"),
+    "delay": Parameter(
+        0.0, 1.0, 0.5, None, False, "Ts",
+        "the computation delay, a fraction of the 1 ms sample (and the current loop's lag beyond its 0.1 ms, which "
+        "the data cannot tell from it): within one sample, nothing says where (flat)"),
 }
 
 
-#: the scenario key of each unknown (``delay`` is a fraction of the 1 ms control period)
-KEYS = {"J": "mount.axis.J", "load_share": "mount.axis.load_share", "mode": "mount.axis.mode",
-        "zeta": "mount.axis.zeta", "dist_amplitude": "mount.disturbance.amplitude",
-        "dist_load_share": "mount.disturbance.load_share", "noise_std": "mount.encoder.noise_std",
-        "delay": "mount.delay", "tau_i": "mount.tau_i", "friction_level": "mount.friction_az.level",
-        "friction_viscous": "mount.friction_az.viscous", "kp": "controller.kp", "kd": "controller.kd"}
-
-
 @dataclass(frozen=True)
-class MountUnknowns:
-    """Values of :data:`UNKNOWNS` (defaults: the nominal values); :meth:`scenario` writes them into the
-    hand-estimated mount. The controller keeps the nominal LuGre model; the mount's friction is that model
-    scaled by ``friction_level`` and ``friction_viscous``."""
+class Fixed:
+    """An unknown the data cannot determine, held at a physical value, and why."""
 
-    J: float = UNKNOWNS["J"].nominal
-    load_share: float = UNKNOWNS["load_share"].nominal
-    mode: float = UNKNOWNS["mode"].nominal
-    zeta: float = UNKNOWNS["zeta"].nominal
-    dist_amplitude: float = UNKNOWNS["dist_amplitude"].nominal
-    dist_load_share: float = UNKNOWNS["dist_load_share"].nominal
-    noise_std: float = UNKNOWNS["noise_std"].nominal
-    delay: float = UNKNOWNS["delay"].nominal
-    tau_i: float = UNKNOWNS["tau_i"].nominal
-    friction_level: float = UNKNOWNS["friction_level"].nominal
-    friction_viscous: float = UNKNOWNS["friction_viscous"].nominal
-    kp: float = UNKNOWNS["kp"].nominal
-    kd: float = UNKNOWNS["kd"].nominal
-
-    def __post_init__(self):
-        for name in UNKNOWNS:
-            check_number(f"unknown {name}", getattr(self, name))
-
-    def overrides(self) -> dict:
-        """The scenario's dotted keys for these values (the mount's physics is checked where they are set)."""
-        return {KEYS[name]: getattr(self, name) * (1e-3 if name == "delay" else 1.0) for name in UNKNOWNS}
-
-    def scenario(self, base: MountScenario | None = None) -> MountScenario:
-        """``base`` (default: the hand-estimated mount) with these values."""
-        return with_overrides(base or ESTIMATED, self.overrides())
-
-    def vector(self) -> np.ndarray:
-        """The values in the fitted coordinates (log where :data:`UNKNOWNS` says so), in :data:`UNKNOWNS` order."""
-        return np.array([math.log(getattr(self, n)) if u.log else getattr(self, n) for n, u in UNKNOWNS.items()])
-
-    @classmethod
-    def from_vector(cls, x) -> MountUnknowns:
-        return cls(**{n: float(math.exp(v) if u.log else v) for (n, u), v in zip(UNKNOWNS.items(), x)})
+    value: float
+    reason: str
 
 
-SIGMA = 0.1
-FAIL = 10.0
-FIT_T = 10.0
-PROBES = (380.0, 600.0)
-PEAK_BAND = (70.0, 80.0)
-PEAK_SEARCH = (50.0, 110.0)
+#: the unknowns the identification holds: Table 3 moves under them by far less than its scatter, or the paper says
+FIXED = {
+    "J": Fixed(30.0, "the authors identified J_hat = 30 kg m^2: the mount has the inertia its controller assumes"),
+    "friction_viscous": Fixed(1.0, "a 5 % change of the viscous term s2 moves no cell by 0.2 % (the axis turns at "
+                                   "3.6e-4 rad/s at most): the model's own"),
+    "dist_load_share": Fixed(0.0, "a periodic torque at 46.9 rad/s on a direct-drive axis comes through the drive "
+                                  "(torque ripple, a current-loop beat): it acts on the motor"),
+    "noise_std": Fixed(0.0, "the paper: the experiment agreed with the noise-free simulation (32-bit encoder, "
+                            "whose 1.5e-9 rad quantum the encoder model keeps)"),
+    "tau_i": Fixed(1e-4, "the current loop lags the torque as the computation delay does: 50 us more of either "
+                         "moves every cell alike (their Jacobian columns agree within 6 %), so the delay carries "
+                         "both; the paper's current loop is 'much faster than the mechanics': 0.1 ms, a PI loop at "
+                         "1.6 kHz"),
+}
+
+#: the two readings of the paper's 75 rad/s: a prior on the free mode (centre, width in log), or none
+HYPOTHESES = {
+    "mode-75": (75.0, 0.05, "the design card's 'flexible mode near 75 rad/s' and the paper's 'resonant frequency of "
+                            "the mechanical structure' (omega ~ 75 rad/s, read off a spectrum peak: 5 %)"),
+    "mode-free": (None, None, "the mode free in 6-24 Hz: the 75 rad/s peak may be the closed loop's"),
+}
 
 
-def paper_targets(observers=OBSERVERS) -> dict:
-    """Table 3's J_e (rad) and J_u (N^2 m^2) and the omega_o of each observer."""
-    rows = {o: paper_row(3, o) for o in observers}
-    return {o: {"omega_o": r["omega_o"], "J_e": r["J_e_1e-6"] * 1e-6, "J_u": r["J_u"]} for o, r in rows.items()}
+def scenario_overrides(values: dict) -> dict:
+    """The scenario's dotted keys for a full set of unknowns (:data:`PARAMETERS` and :data:`FIXED`)."""
+    return {"mount.axis.J": values["J"], "mount.axis.load_share": values["load_share"],
+            "mount.axis.mode": values["mode"], "mount.axis.zeta": values["zeta"],
+            "mount.disturbance.amplitude": values["dist_amplitude"],
+            "mount.disturbance.load_share": values["dist_load_share"], "mount.encoder.noise_std": values["noise_std"],
+            "mount.delay": values["delay"] * ESTIMATED.mount.Ts, "mount.tau_i": values["tau_i"],
+            "mount.friction_az.level": values["friction_level"],
+            "mount.friction_az.viscous": values["friction_viscous"],
+            "controller.kp": values["omega_c"] ** 2, "controller.kd": 2.0 * values["zeta_c"] * values["omega_c"]}
 
 
-def _peak(t, e, t_from) -> float:
+def nominal() -> dict:
+    """Every unknown at its prior's centre (the fixed ones at their values)."""
+    return {**{n: p.centre for n, p in PARAMETERS.items()}, **{n: f.value for n, f in FIXED.items()}}
+
+
+def paper_targets(observers=OBSERVERS, rounding_seed: int | None = None) -> dict:
+    """Table 3's J_e (rad) and J_u (N^2 m^2) and the omega_o of each observer; with ``rounding_seed``, each cell
+    moved by a uniform draw within its printed rounding (+-0.005 of the printed unit)."""
+    rng = np.random.default_rng(rounding_seed) if rounding_seed is not None else None
+    out = {}
+    for o in observers:
+        row = paper_row(3, o)
+        shift = rng.uniform(-ROUNDING, ROUNDING, 2) if rng is not None else (0.0, 0.0)
+        out[o] = {"omega_o": row["omega_o"], "J_e": (row["J_e_1e-6"] + shift[0]) * 1e-6, "J_u": row["J_u"] + shift[1]}
+    return out
+
+
+def _peak(t, e, t_from) -> tuple[float, float]:
+    """The error spectrum's peak in :data:`PEAK_SEARCH` (rad/s) and how many times the band's (:data:`PEAK_BAND`)
+    largest amplitude it is (1: the peak is in the band)."""
     k = t >= t_from
     w, amp = amplitude_spectrum(t[k], e[k])
-    band = (w >= PEAK_SEARCH[0]) & (w <= PEAK_SEARCH[1])
-    return float(w[band][np.argmax(amp[band])])
+    search = (w >= PEAK_SEARCH[0]) & (w <= PEAK_SEARCH[1])
+    band = (w >= PEAK_BAND[0]) & (w <= PEAK_BAND[1])
+    top = float(amp[search].max())
+    return float(w[search][np.argmax(amp[search])]), top / max(float(amp[band].max()), 1e-300)
+
+
+def findings(costs: dict) -> dict:
+    """The paper's findings that the project claims, on one evaluation's costs (None where a run it needs did not
+    finish): RESO halves the ESOs' J_e; AM RESO works at 450 and destabilises at another gain; the ESOs' J_e are
+    equal; the paper's J_u spread is out of reach."""
+    def je(o):
+        return costs.get(o, {}).get("J_e")
+    out = {}
+    if None not in (je("reso"), je("eso3"), je("eso5")):
+        out["RESO halves the ESOs' J_e (ratio <= 0.6)"] = je("reso") / (0.5 * (je("eso3") + je("eso5"))) <= 0.6
+    am = costs.get("am-reso", {})
+    if "destabilised" in costs:
+        out["AM RESO works at 450 and destabilises at 380 or 600"] = am.get("status") == "ok" and costs["destabilised"]
+    esos = [je(o) for o in ("eso3", "eso5", "am-eso3", "am-eso5")]
+    if None not in esos:
+        out["the ESOs' J_e are equal (within 10 %)"] = max(esos) / min(esos) <= 1.1
+    ju = [costs.get(o, {}).get("J_u") for o in OBSERVERS]
+    if None not in ju:
+        paper = [paper_row(3, o)["J_u"] for o in OBSERVERS]
+        out["the paper's J_u spread is out of reach (the model's is under half of it)"] = (
+            max(ju) / min(ju) - 1 < 0.5 * (max(paper) / min(paper) - 1))
+    return out
 
 
 class Problem:
-    """The residuals of the unknowns ``free`` (the others at ``fixed``, default nominal) against ``targets``
-    (default Table 3) for the observers ``fit``; evaluations are batched, cached and logged."""
+    """The residuals of the unknowns ``free`` (default: all of :data:`PARAMETERS`; the others at ``fixed``, default
+    their priors' centres and :data:`FIXED`) against ``targets`` (default Table 3) for the observers ``fit``, under
+    the ``hypothesis`` on the mode; evaluations are batched, cached and logged."""
 
-    def __init__(self, fit=OBSERVERS, free=None, fixed: dict | None = None, targets: dict | None = None,
-                 T: float = FIT_T, qualitative: bool = True, use_prior: bool = True, log=None, nthread=None,
-                 backend: str = "local"):
+    def __init__(self, fit=OBSERVERS, free=None, hypothesis: str = "mode-75", fixed: dict | None = None,
+                 targets: dict | None = None, T: float = ESTIMATED.T, qualitative: bool = True,
+                 use_prior: bool = True, log=None, nthread=None, backend: str = "local"):
         self.fit = _names("fit", fit, "observer names")
         for o in self.fit:
             parse_name(o)
@@ -182,12 +231,18 @@ class Problem:
                 raise ValueError(f"--fit observer {o!r} is not allowed: one of Table 3's {', '.join(OBSERVERS)}")
         if not self.fit:
             raise ValueError("--fit is empty: name at least one of Table 3's observers")
-        self.free = list(UNKNOWNS) if free is None else _names("free", free, "unknowns")
-        bad = [n for n in self.free if n not in UNKNOWNS]
+        self.free = list(PARAMETERS) if free is None else _names("free", free, "unknowns")
+        bad = [n for n in self.free if n not in PARAMETERS]
         if bad or not self.free:
-            raise ValueError(f"unknown parameter(s) {bad}: known {', '.join(UNKNOWNS)}" if bad else
-                             f"--free is empty: name at least one of {', '.join(UNKNOWNS)}")
-        self.fixed = MountUnknowns(**(fixed or {}))
+            raise ValueError(f"unknown parameter(s) {bad}: the fitted ones are {', '.join(PARAMETERS)}" if bad else
+                             f"--free is empty: name at least one of {', '.join(PARAMETERS)}")
+        if hypothesis not in HYPOTHESES:
+            raise ValueError(f"hypothesis={hypothesis!r} is not allowed: one of {', '.join(HYPOTHESES)}")
+        self.hypothesis = hypothesis
+        self.fixed = {**nominal(), **(fixed or {})}
+        unknown = sorted(set(self.fixed) - set(nominal()))
+        if unknown:
+            raise ValueError(f"fixed={unknown} are no unknowns: {', '.join(nominal())}")
         self.targets = targets if targets is not None else paper_targets(self.fit)
         for o in self.fit:
             row = self.targets.get(o) if isinstance(self.targets, dict) else None
@@ -200,11 +255,15 @@ class Problem:
         self.T, self.nthread, self.backend = check_number("T", T, 0, strict=True), nthread, backend
         self.qualitative = qualitative and "am-reso" in self.fit
         self.use_prior = bool(use_prior)
-        u = [UNKNOWNS[n] for n in self.free]
-        self.lower = np.array([math.log(v.low) if v.log else v.low for v in u])
-        self.upper = np.array([math.log(v.high) if v.log else v.high for v in u])
-        self.x0 = np.array([math.log(v.nominal) if v.log else v.nominal for v in u])
-        self.prior = np.array([v.prior for v in u])
+        params = [PARAMETERS[n] for n in self.free]
+        self.lower = np.array([p.to_fit(p.low) for p in params])
+        self.upper = np.array([p.to_fit(p.high) for p in params])
+        self.x0 = np.array([p.to_fit(p.centre) for p in params])
+        centre, width, _ = HYPOTHESES[hypothesis]
+        self.prior = [(p.to_fit(centre), width) if n == "mode" and centre is not None else
+                      (p.to_fit(p.centre), p.width) for n, p in zip(self.free, params)]
+        if "mode" in self.free and centre is not None:
+            self.x0[self.free.index("mode")] = PARAMETERS["mode"].to_fit(centre)
         self.cache: dict = {}
         self.visited: dict = {}  # the evaluations this identification asked for, from the log or new, in order
         self.evaluations = 0
@@ -213,18 +272,18 @@ class Problem:
             self._open_log()
 
     # ------------------------------------------------------------------ parameters
-    def unknowns(self, x) -> MountUnknowns:
-        values = {n: getattr(self.fixed, n) for n in UNKNOWNS}
-        for n, v in zip(self.free, x):
-            values[n] = float(math.exp(v) if UNKNOWNS[n].log else v)
-            u = UNKNOWNS[n]  # exp(log(high)) can round just past the bound
-            values[n] = min(max(values[n], u.low), u.high)
-        return MountUnknowns(**values)
+    def values(self, x) -> dict:
+        """Every unknown's value at the fitted vector ``x``."""
+        return {**self.fixed, **{n: PARAMETERS[n].from_fit(v) for n, v in zip(self.free, x)}}
+
+    def scenario(self, x) -> MountScenario:
+        return with_overrides(ESTIMATED, scenario_overrides(self.values(x)))
 
     def config(self) -> dict:
-        return {"fit": self.fit, "free": self.free, "fixed": vars(self.fixed), "targets": self.targets,
-                "T": self.T, "qualitative": self.qualitative, "prior": self.use_prior, "sigma": SIGMA,
-                "probes": PROBES, "bounds": [self.lower.tolist(), self.upper.tolist()]}
+        return {"fit": self.fit, "free": self.free, "hypothesis": self.hypothesis, "fixed": self.fixed,
+                "targets": self.targets, "T": self.T, "qualitative": self.qualitative, "prior": self.use_prior,
+                "sigma": SIGMA, "probes": PROBES, "probe_T": PROBE_T, "substeps": ESTIMATED.mount.substeps,
+                "bounds": [self.lower.tolist(), self.upper.tolist()]}
 
     # ------------------------------------------------------------------ the log
     def _open_log(self) -> None:
@@ -272,15 +331,15 @@ class Problem:
                 fh.flush()
 
     # ------------------------------------------------------------------ evaluation
-    def runs(self, u: MountUnknowns, T: float | None = None) -> list[dict]:
-        """The replays that evaluate ``u``: each fitted observer at its omega_o (AM RESO with its trace), and AM
+    def runs(self, x) -> list[dict]:
+        """The replays that evaluate ``x``: each fitted observer at its omega_o (AM RESO with its trace), and AM
         RESO at the probe bandwidths."""
-        scn = u.scenario()
-        ov = {"T": T or self.T}
-        runs = [{"observer": o, "omega_o": self.targets[o]["omega_o"], "scenario": scn, "overrides": ov,
+        scn = self.scenario(x)
+        runs = [{"observer": o, "omega_o": self.targets[o]["omega_o"], "scenario": scn, "overrides": {"T": self.T},
                  "record": o == "am-reso" and self.qualitative} for o in self.fit]
         if self.qualitative:
-            runs += [{"observer": "am-reso", "omega_o": w, "scenario": scn, "overrides": ov} for w in PROBES]
+            runs += [{"observer": "am-reso", "omega_o": w, "scenario": scn, "overrides": {"T": PROBE_T}}
+                     for w in PROBES]
         return runs
 
     def evaluate(self, X) -> list[dict]:
@@ -296,9 +355,9 @@ class Problem:
             runs, rows = {}, []
             for k in todo:
                 try:
-                    runs[k] = self.runs(self.unknowns(k))
-                except ValueError as err:  # a model the bounds allow but MuJoCo's physics does not: recorded
-                    n = len(_residual_names(self))
+                    runs[k] = self.runs(k)
+                except ValueError as err:  # a model the box allows but MuJoCo's physics does not: recorded
+                    n = len(residual_names(self))
                     rows.append({"x": list(k), "costs": {}, "error": str(err), "loss": 0.5 * FAIL**2 * n,
                                  "residuals": [FAIL] * n})
             flat = self._replay([r for rs in runs.values() for r in rs]) if runs else []
@@ -328,40 +387,52 @@ class Problem:
                 r += [FAIL, FAIL]
                 costs[o] = {"status": res.status}
                 continue
-            c = res.costs
-            r += [math.log(c["J_e"] / tgt["J_e"]) / SIGMA, math.log(c["J_u"] / tgt["J_u"]) / SIGMA]
+            c = res.costs  # a cell beyond FAIL (a limit cycle at the torque limit) counts as one that failed
+            r += [max(-FAIL, min(FAIL, math.log(c[k] / tgt[k]) / SIGMA)) for k in ("J_e", "J_u")]
             costs[o] = {"J_e": c["J_e"], "J_u": c["J_u"], "status": res.status}
             if o == "am-reso":
                 base = res
-        row = {"x": list(x), "costs": costs}
         if self.qualitative:
             if base is not None and base.status == "ok":
-                peak = _peak(base.t, base.signals["e"], base.run["scenario"].t_from)
-                r.append(max(0.0, PEAK_BAND[0] - peak, peak - PEAK_BAND[1]) / 2.5)
-                row["peak"] = peak
+                peak, ratio = _peak(base.t, base.signals["e"], self.scenario(x).t_from)
+                r.append(min(FAIL, math.log(ratio) / math.log(2.0)))
+                costs["peak"], costs["peak_ratio"] = peak, ratio
             else:
                 r.append(FAIL)
             probes = results[len(self.fit):]
             j450 = costs.get("am-reso", {}).get("J_e", math.inf)
-            destab = any(p.status != "ok" or p.costs["J_e"] > 3.0 * j450 for p in probes)
-            r.append(0.0 if destab else 2.0)
-            row["destabilised"] = destab
-            row["probes"] = [p.status if p.costs is None else p.costs["J_e"] for p in probes]
+            if any(p.status != "ok" for p in probes):
+                r.append(0.0)
+            else:
+                worst = max(p.costs["J_e"] for p in probes)
+                r.append(min(FAIL, max(0.0, 2.0 * math.log(3.0 * j450 / worst) / math.log(3.0))))
+            costs["destabilised"] = r[-1] == 0.0
+            costs["probes"] = [p.status if p.costs is None else p.costs["J_e"] for p in probes]
         if self.use_prior:
-            r += list((np.asarray(x) - self.x0) / self.prior)
-        row["residuals"] = r
-        row["loss"] = 0.5 * float(np.dot(r, r))
-        return row
+            r += [(v - c) / w for v, (c, w) in zip(x, self.prior) if w is not None]
+        return {"x": list(x), "costs": costs, "residuals": r, "loss": 0.5 * float(np.dot(r, r))}
 
     def residuals(self, x) -> np.ndarray:
         return np.array(self.evaluate(x)[0]["residuals"])
 
-    def jacobian(self, x, step: float = 1e-2) -> np.ndarray:
-        """Finite differences, every column in one batch; the step is a share of each parameter's range (the
-        friction makes the costs rough on a fine scale), backwards where a forward step would leave the bounds."""
-        x = np.asarray(x, dtype=float)
+    def draw_prior(self, size: int, seed: int) -> np.ndarray:
+        """``size`` fitted vectors from the priors (flat ones uniform in the box), clipped into the box: the search's
+        first population, where the physics and the paper put the unknowns rather than the whole box."""
+        rng = np.random.default_rng(seed)
+        cols = [rng.uniform(lo, hi, size) if w is None else rng.normal(c, w, size)
+                for (c, w), lo, hi in zip(self.prior, self.lower, self.upper)]
+        return np.clip(np.column_stack(cols), self.lower, self.upper)
+
+    def steps(self, x, step: float = 1e-2) -> np.ndarray:
+        """The finite-difference steps at ``x``: a share of each parameter's box (the friction makes the costs rough
+        on a fine scale), backwards where a forward step would leave it."""
         h = step * (self.upper - self.lower)
-        h = np.where(x + h <= self.upper, h, -h)
+        return np.where(np.asarray(x) + h <= self.upper, h, -h)
+
+    def jacobian(self, x, step: float = 1e-2) -> np.ndarray:
+        """Finite differences, every column in one batch (:meth:`steps`)."""
+        x = np.asarray(x, dtype=float)
+        h = self.steps(x, step)
         r = np.array([row["residuals"] for row in self.evaluate(np.vstack([x, x + np.diag(h)]))])
         return (r[1:] - r[0]).T / h
 
@@ -385,78 +456,213 @@ def _is_json(line: str) -> bool:
         return False
 
 
-def identify(problem: Problem, maxiter: int = 30, popsize: int = 3, seed: int = 0, starts: int = 2,
-             polish_nfev: int = 6, progress: bool = True) -> dict:
-    """Run the identification; returns the report (see :func:`report`). A search whose replays would run past
-    the time limit (:func:`adrc_mj.core.validation.check_time`) is refused before it starts."""
-    from scipy.optimize import differential_evolution, least_squares
+def residual_names(problem: Problem) -> list[str]:
+    names = [f"{o} {k}" for o in problem.fit for k in ("J_e", "J_u")]
+    if problem.qualitative:
+        names += ["am-reso spectrum peak", "am-reso destabilises somewhere"]
+    return names + ([f"prior {n}" for n, (_, w) in zip(problem.free, problem.prior) if w is not None]
+                    if problem.use_prior else [])
 
-    maxiter = check_number("maxiter", maxiter, 0, integer=True)
-    popsize = check_number("popsize", popsize, 1, integer=True)
-    starts = check_number("starts", starts, 0, integer=True)
+
+# ---------------------------------------------------------------------------------------------- the search
+def identify(problem: Problem, draws: int = 64, starts: int = 3, seed: int = 0, polish_nfev: int = 16, start=None,
+             progress: bool = True) -> dict:
+    """The search: ``draws`` vectors from the priors (:meth:`Problem.draw_prior`, the priors' centres among them),
+    evaluated as one batch, then least squares (trust region reflective, bounded) to its tolerances from the best
+    ``starts`` of them that lie apart (5 % of the box), each at most ``polish_nfev`` Jacobians. The best is the fit,
+    and how many starts reach it (within 1 % of its loss, or :data:`AT_BEST`) says whether the search found one
+    basin or several.
+    ``start`` (a fitted vector) replaces them: a local refit from there. A search whose replays would run past the
+    time limit is refused before it starts.
+
+    Differential evolution (scipy's, to its convergence criterion) took 40 generations of 24 replay sets without
+    nearing it: the losses of a population spread over three decades where AM RESO's loop meets its stability
+    edge, and a local search from a point where AM RESO's loop saturates sees no slope out of it (its cells
+    saturate at FAIL). The first look across the priors finds where AM RESO works."""
+    from scipy.optimize import least_squares
+
+    draws = check_number("draws", draws, 1, integer=True)
+    starts = check_number("starts", starts, 1, integer=True)
     polish_nfev = check_number("polish_nfev", polish_nfev, 1, integer=True)
     n = len(problem.free)
-    evaluations = (maxiter + 1) * max(popsize * n, 5) + starts * polish_nfev * (n + 1)
-    periods = len(problem.runs(problem.unknowns(problem.x0))) * round(problem.T / ESTIMATED.mount.Ts)
-    check_time(f"identify with maxiter={maxiter}, popsize={popsize} (about {evaluations:,} evaluations of "
-               f"{periods:,} control periods)", evaluations * periods, SECONDS_PER_PERIOD)
+    evaluations = (draws if start is None else 0) + starts * polish_nfev * (n + 1)
+    periods = _periods(problem)
+    check_time(f"identify with {draws} draws and {starts} start(s) of up to {polish_nfev} Jacobians each (about "
+               f"{evaluations:,} evaluations of {periods:,} control periods)", evaluations * periods,
+               SECONDS_PER_PERIOD)
     t0 = time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=maxiter + 1 + starts, desc="identify", unit="gen", disable=None)
-
-    def loss(X):  # differential_evolution's vectorised form: parameters down the rows
-        return np.array([row["loss"] for row in problem.evaluate(np.asarray(X).T)])
-
-    def step(*_):
+    bar = _bar(progress, 1 + starts * polish_nfev, "identify")
+    if start is not None:
+        points = [np.clip(np.asarray(start, dtype=float), problem.lower, problem.upper)]
+    else:
+        first = problem.draw_prior(draws, seed)
+        first[0] = problem.x0
+        ranked = sorted(problem.evaluate(first), key=lambda r: r["loss"])
+        points = []
+        for row in ranked:
+            x = np.array(row["x"])
+            if all(np.max(np.abs(x - p) / (problem.upper - problem.lower)) > 0.05 for p in points):
+                points.append(x)
+            if len(points) == starts:
+                break
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(best=f"{min(r['loss'] for r in problem.visited.values()):.3g}",
-                            evals=len(problem.visited))
 
-    de = differential_evolution(loss, list(zip(problem.lower, problem.upper)), x0=problem.x0, maxiter=maxiter,
-                                popsize=popsize, seed=seed, polish=False, vectorized=True, updating="deferred",
-                                tol=1e-3, callback=step)
-    step()
-    ranked = sorted(problem.visited.values(), key=lambda r: r["loss"])  # not the log's: a resume takes this path
-    seeds = []
-    for row in ranked:  # the best distinct members: at least 5 % of the range apart
-        x = np.array(row["x"])
-        if all(np.max(np.abs(x - s) / (problem.upper - problem.lower)) > 0.05 for s in seeds):
-            seeds.append(x)
-        if len(seeds) == starts:
-            break
-    polished = []
-    for x in seeds:
-        ls = least_squares(problem.residuals, x, jac=problem.jacobian, bounds=(problem.lower, problem.upper),
-                           max_nfev=polish_nfev, x_scale=problem.upper - problem.lower, method="trf")
-        polished.append({"start": x.tolist(), "x": ls.x.tolist(), "cost": float(ls.cost), "status": ls.status,
-                         "message": ls.message, "nfev": ls.nfev})
-        step()
+    def jac(x):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(best=f"{min(r['loss'] for r in problem.visited.values()):.4g}",
+                            evals=len(problem.visited))
+        return problem.jacobian(x)
+
+    searches = []
+    for x_start in points:
+        ls = least_squares(problem.residuals, x_start, jac=jac, bounds=(problem.lower, problem.upper),
+                           method="trf", x_scale=problem.upper - problem.lower, max_nfev=polish_nfev, xtol=1e-3,
+                           ftol=1e-3, gtol=1e-4)
+        searches.append({"start": np.asarray(x_start).tolist(), "x": ls.x.tolist(), "loss": float(ls.cost),
+                         "status": int(ls.status), "message": str(ls.message), "converged": ls.status > 0,
+                         "nfev": int(ls.nfev), "njev": int(ls.njev),
+                         "gradient_norm": float(np.linalg.norm(ls.grad * (problem.upper - problem.lower))),
+                         "optimality": float(ls.optimality)})
     if bar is not None:
         bar.close()
     best = min(problem.visited.values(), key=lambda r: r["loss"])
-    return {"best": best, "de": {"nit": int(de.nit), "nfev": int(de.nfev), "message": str(de.message),
-                                 "fun": float(de.fun)}, "polish": polished,
+    lead = min(searches, key=lambda r: r["loss"])
+    return {"best": best,
+            "search": {"method": f"least_squares (trf) from the best {len(searches)} of "
+                                 f"{draws if start is None else 0} draws from the priors",
+                       "draws": draws if start is None else 0, "starts": len(searches),
+                       "converged": lead["converged"],
+                       "starts_at_best": sum(r["loss"] <= lead["loss"] + max(0.01 * lead["loss"], AT_BEST)
+                                             for r in searches),
+                       "runs": searches},
             "evaluations": len(problem.visited), "simulated": problem.evaluations,
             "wall_s": time.perf_counter() - t0}
 
 
-def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
-    """The identification file: the best unknowns, their residuals, Table 3 at the scenario's own T for all six
-    observers (fitted or predicted), the optimiser's report, and the uncertainty: every evaluated vector whose
-    loss is within ``margin`` of the best (default: half the 68 % quantile of chi-square with as many degrees of
-    freedom as free parameters), with the parameters' and Table 3's ranges over that set (at the fit's T; the
-    held-out rows replayed for every member) and the share in which AM RESO at 450 runs without saturating."""
-    from scipy.stats import chi2
+def _periods(problem: Problem) -> int:
+    """Control periods one evaluation replays."""
+    return sum(round(r["overrides"]["T"] / ESTIMATED.mount.Ts) for r in problem.runs(problem.x0))
 
+
+def _bar(progress: bool, total: int, desc: str):
+    if not progress:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="step", disable=None)
+
+
+# ---------------------------------------------------------------------------------------------- the uncertainty
+def laplace(problem: Problem, x) -> dict:
+    """The Gauss-Newton (Laplace) picture at ``x``: the Jacobian of every residual (the data's, the findings' and
+    the priors'), the covariance ``(J^T J)^-1`` of the fitted coordinates, the singular values of the data's
+    Jacobian in prior units (the directions with a value below 1 are set by the priors, not the data), and the
+    effective number of parameters the data determine (the trace of the hat matrix)."""
+    x = np.asarray(x, dtype=float)
+    J = problem.jacobian(x)
+    names = residual_names(problem)
+    data = [i for i, name in enumerate(names) if not name.startswith("prior ")]
+    cov = np.linalg.pinv(J.T @ J)
+    widths = np.array([w if w is not None else (problem.upper[k] - problem.lower[k]) / 4.0
+                       for k, (_, w) in enumerate(problem.prior)])
+    Jd = J[data] * widths  # the data's residuals per prior width of each parameter
+    u, s, vt = np.linalg.svd(Jd, full_matrices=False)
+    hat = J[data] @ cov @ J[data].T
+    return {"jacobian": J.tolist(), "residual_names": names, "covariance": cov.tolist(),
+            "std": np.sqrt(np.diag(cov)).tolist(), "singular_values": s.tolist(),
+            "directions": [{n: round(float(v), 3) for n, v in zip(problem.free, row) if abs(v) >= 0.2}
+                           for row in vt],
+            "effective_parameters": float(np.trace(hat))}
+
+
+def posterior(problem: Problem, x, cov, proposals: int = 480, seed: int = 1, inflate: float = 1.5,
+              df: float = 5.0, progress: bool = True) -> dict:
+    """Independence Metropolis-Hastings from the optimum ``x``: ``proposals`` draws from a Student t (``df``)
+    around ``x`` with the covariance ``inflate**2 cov`` (clipped into the box), evaluated as one batch, then
+    accepted in order with probability ``min(1, p(y) q(x) / (p(x) q(y)))``, ``p = exp(-loss)``. Returns the chain
+    (each state's vector and evaluation), its acceptance and distinct states."""
+    from scipy.stats import multivariate_t
+
+    x = np.asarray(x, dtype=float)
+    shape = inflate**2 * np.asarray(cov) + 1e-12 * np.eye(len(x))
+    q = multivariate_t(loc=x, shape=shape, df=df, seed=seed)
+    draws = np.clip(np.atleast_2d(q.rvs(size=proposals)), problem.lower, problem.upper)
+    bar = _bar(progress, 1, "posterior")
+    rows = problem.evaluate(draws)
+    if bar is not None:
+        bar.update(1)
+        bar.close()
+    current = problem.evaluate(x)[0]
+    rng = np.random.default_rng(seed)
+    chain, accepted = [], 0
+    log_q = q.logpdf
+    lq_current = float(log_q(x))
+    for y, row in zip(draws, rows):
+        log_ratio = (current["loss"] - row["loss"]) + (lq_current - float(log_q(y)))
+        if math.log(rng.uniform()) < log_ratio:
+            current, lq_current = row, float(log_q(y))
+            accepted += 1
+        chain.append(current)
+    distinct = len({tuple(r["x"]) for r in chain})
+    return {"method": "independence Metropolis-Hastings, Student t proposal (df 5) on the Laplace covariance x "
+                      f"{inflate:g}^2", "proposals": proposals, "accepted": accepted,
+            "acceptance": accepted / proposals, "distinct": distinct, "chain": chain}
+
+
+# ---------------------------------------------------------------------------------------------- the file
+def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict:
+    """The identification file: the best unknowns (and the scenario's ``overrides``), their residuals, Table 3 of
+    all six observers (fitted or predicted), how the optimiser ended, the Laplace picture, the posterior's summary
+    (its samples' unknowns and costs) and the share of it in which each of the paper's findings holds."""
     best = result["best"]
-    u = problem.unknowns(best["x"])
-    margin = 0.5 * float(chi2.ppf(0.68, len(problem.free))) if margin is None else margin
-    T = ESTIMATED.T
+    values = problem.values(best["x"])
     targets = paper_targets()
-    runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": u.scenario(), "overrides": {"T": T},
+    held_out = [o for o in OBSERVERS if o not in problem.fit]
+    table = _table(problem, best["x"], targets)
+    data = [r for r, name in zip(best["residuals"], residual_names(problem)) if not name.startswith("prior ")]
+    cells = 2 * len(problem.fit)
+    dof = max(cells - lap["effective_parameters"], 1.0)
+    out = {"hypothesis": problem.hypothesis, "overrides": scenario_overrides(values), "unknowns": values,
+           "free": problem.free, "fixed": {n: {"value": f.value, "reason": f.reason} for n, f in FIXED.items()},
+           "fit": problem.fit, "loss": best["loss"], "data_loss": 0.5 * float(np.dot(data, data)),
+           "prior_loss": best["loss"] - 0.5 * float(np.dot(data, data)),
+           "residuals": dict(zip(residual_names(problem), best["residuals"])), "table3": table,
+           "sigma": SIGMA, "sigma_hat": SIGMA * math.sqrt(float(np.dot(data[:cells], data[:cells])) / dof),
+           "optimiser": {k: v for k, v in result.items() if k != "best"},
+           "laplace": {k: lap[k] for k in ("singular_values", "directions", "effective_parameters", "std",
+                                           "covariance")},
+           "findings": findings(best["costs"]), "T": problem.T, "substeps": ESTIMATED.mount.substeps,
+           "bounds": {n: [PARAMETERS[n].low, PARAMETERS[n].high] for n in problem.free}}
+    if held_out:
+        out["prediction"] = _prediction_scores(table)
+    if post is not None:
+        chain = post["chain"]
+        shares = {}
+        for row in chain:
+            for claim, holds in findings(row["costs"]).items():
+                shares.setdefault(claim, []).append(bool(holds))
+        quantiles = {}
+        for name in problem.free:
+            v = np.array([problem.values(r["x"])[name] for r in chain])
+            quantiles[name] = [float(np.quantile(v, q)) for q in (0.05, 0.5, 0.95)]
+        cost_quantiles = {}
+        for o in problem.fit:
+            for c in ("J_e", "J_u"):
+                v = [r["costs"][o][c] for r in chain if c in r["costs"].get(o, {})]
+                if v:
+                    cost_quantiles[f"{o} {c}"] = [float(np.quantile(v, q)) for q in (0.05, 0.5, 0.95)]
+        out["posterior"] = {k: post[k] for k in ("method", "proposals", "accepted", "acceptance", "distinct")}
+        out["posterior"].update(parameters_5_50_95=quantiles, costs_5_50_95=cost_quantiles,
+                                findings={c: sum(h) / len(h) for c, h in shares.items()},
+                                samples=[problem.values(r["x"]) for r in chain])
+    return out
+
+
+def _table(problem: Problem, x, targets: dict) -> dict:
+    """Table 3 of all six observers at ``x`` (the fitted ones, the held-out ones predicted)."""
+    scn = problem.scenario(x)
+    runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": scn, "overrides": {"T": problem.T},
              "record": o == "am-reso"} for o in OBSERVERS]
     table = {}
     for o, res in zip(OBSERVERS, replay_many(runs, nthread=problem.nthread)):
@@ -467,39 +673,24 @@ def report(problem: Problem, result: dict, margin: float | None = None) -> dict:
                        J_e_error=res.costs["J_e"] / targets[o]["J_e"] - 1,
                        J_u_error=res.costs["J_u"] / targets[o]["J_u"] - 1)
             if o == "am-reso" and res.status == "ok":
-                row["spectrum_peak"] = _peak(res.t, res.signals["e"], ESTIMATED.t_from)
+                row["spectrum_peak"], row["spectrum_peak_over_band"] = _peak(res.t, res.signals["e"], scn.t_from)
         table[o] = row
-    near = [r for r in problem.visited.values() if r["loss"] <= best["loss"] + margin]
-    costs = [dict(r["costs"]) for r in near]
-    held_out = [o for o in OBSERVERS if o not in problem.fit]
-    if held_out:  # the plausible models' predictions of the rows they were not fitted to
-        runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": problem.unknowns(r["x"]).scenario(),
-                 "overrides": {"T": problem.T}} for r in near for o in held_out]
-        results = iter(replay_many(runs, nthread=problem.nthread))
-        for c in costs:
-            for o in held_out:
-                res = next(results)
-                c[o] = {"status": res.status, **({k: res.costs[k] for k in ("J_e", "J_u")} if res.costs else {})}
-    ranges = {}
-    for o in OBSERVERS:
-        for key in ("J_e", "J_u"):
-            vals = [c[o][key] for c in costs if key in c.get(o, {})]
-            if vals:
-                ranges[f"{o} {key}"] = [min(vals), max(vals)]
-    params = {n: [min(getattr(problem.unknowns(r["x"]), n) for r in near),
-                  max(getattr(problem.unknowns(r["x"]), n) for r in near)] for n in problem.free}
-    stable = [c.get("am-reso", {}).get("status") == "ok" for c in costs]
-    return {"unknowns": {n: getattr(u, n) for n in UNKNOWNS}, "overrides": u.overrides(), "free": problem.free,
-            "fit": problem.fit,
-            "loss": best["loss"], "residuals": dict(zip(_residual_names(problem), best["residuals"])),
-            "table3": table, "optimiser": {k: v for k, v in result.items() if k != "best"},
-            "uncertainty": {"margin": margin, "members": len(near), "parameters": params, "table3_fit_T": ranges,
-                            "am_reso_450_stable_share": (sum(stable) / len(stable)) if stable else None},
-            "fit_T": problem.T, "sigma": SIGMA, "bounds": {n: [UNKNOWNS[n].low, UNKNOWNS[n].high] for n in UNKNOWNS}}
+    return table
 
 
-def _residual_names(problem: Problem) -> list[str]:
-    names = [f"{o} {k}" for o in problem.fit for k in ("J_e", "J_u")]
-    if problem.qualitative:
-        names += ["am-reso spectrum peak", "am-reso destabilises somewhere"]
-    return names + ([f"prior {n}" for n in problem.free] if problem.use_prior else [])
+#: the naive prediction of each held-out AM row: its Luenberger counterpart's paper values
+_COUNTERPART = {"am-eso3": "eso3", "am-eso5": "eso5", "am-reso": "reso"}
+
+
+def _prediction_scores(table: dict) -> dict:
+    """The held-out rows' score, the sum over their cells of log(model / paper)^2, beside the naive baseline's (the
+    Luenberger counterpart's paper values as the prediction): the fit predicts only where it scores lower."""
+    held = [o for o, row in table.items() if not row["fitted"]]
+    model, naive = 0.0, 0.0
+    for o in held:
+        row, base = table[o], table.get(_COUNTERPART.get(o, ""), {})
+        for c in ("J_e", "J_u"):
+            model += math.log(row[c] / row[f"paper_{c}"]) ** 2 if c in row else FAIL**2 * SIGMA**2
+            if base:
+                naive += math.log(base[f"paper_{c}"] / row[f"paper_{c}"]) ** 2
+    return {"held_out": held, "model": model, "naive_baseline": naive, "predicts": model < naive}

@@ -1,0 +1,105 @@
+"""The committed identifications side by side, read from their files (nothing is fitted or replayed): the two
+hypotheses of the 75 rad/s mode, Table 3 under each, the share of each posterior in which each of the paper's
+findings holds, what the data determine, the held-out prediction against the naive baseline, and the refits under
+the paper's rounding.
+
+    python scripts/identification_report.py [--models models]
+"""
+import argparse
+import json
+import math
+from pathlib import Path
+
+HYPOTHESES = ("identified-mode-75.json", "identified-mode-free.json")
+#: how much lower the other hypothesis's loss must be to win: chi-square with one degree of freedom (the mode's
+#: prior dropped) at 95 %, over 2
+DECISION = 3.84 / 2
+
+
+def load(folder: Path, name: str):
+    path = folder / name
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--models", default=str(Path(__file__).resolve().parent.parent / "models"))
+    folder = Path(parser.parse_args().models)
+    fits = {name: load(folder, name) for name in HYPOTHESES}
+    fits = {n: f for n, f in fits.items() if f is not None}
+    if not fits:
+        raise SystemExit(f"no identification files in {folder}")
+    label = {n: f["hypothesis"] for n, f in fits.items()}
+
+    print("The two hypotheses of the 75 rad/s (loss = half the sum of squared residuals in units of their scatter; "
+          "sigma_hat: the cells' scatter the residuals imply)\n")
+    print("| hypothesis | loss | data | priors | sigma_hat | free mode [rad/s] | AM RESO peak [rad/s] | effective "
+          "parameters | posterior: proposals, accepted, distinct |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n, f in fits.items():
+        post = f.get("posterior", {})
+        peak = f["table3"]["am-reso"].get("spectrum_peak")
+        print(f"| {label[n]} | {f['loss']:.2f} | {f['data_loss']:.2f} | {f['prior_loss']:.2f} | {f['sigma_hat']:.3f} "
+              f"| {f['unknowns']['mode']:.1f} | {peak:.1f} | {f['laplace']['effective_parameters']:.1f} | "
+              f"{post.get('proposals', '-')}, {post.get('accepted', '-')}, {post.get('distinct', '-')} |"
+              if peak is not None else f"| {label[n]} | {f['loss']:.2f} | ... | AM RESO did not finish |")
+    if len(fits) == 2:
+        (na, a), (nb, b) = fits.items()
+        better = b["loss"] < a["loss"] - DECISION
+        print(f"\nmode-free's loss is {a['loss'] - b['loss']:+.2f} below mode-75's; it must be {DECISION:.2f} below "
+              f"(chi-square, one degree of freedom, 95 %) to be better beyond the data's scatter: "
+              f"{'it is' if better else 'it is not'}, so the default mount follows "
+              f"{'mode-free' if better else 'the card (mode-75)'}.")
+
+    print("\nTable 3 under each (J_e in 1e-6 rad, J_u in N^2 m^2; the paper's beside)\n")
+    print("| observer | paper J_e | " + " | ".join(f"{label[n]} J_e" for n in fits) + " | paper J_u | "
+          + " | ".join(f"{label[n]} J_u" for n in fits) + " |")
+    print("|---|---|" + "---|" * len(fits) + "---|" + "---|" * len(fits))
+    first = next(iter(fits.values()))
+    for o, row in first["table3"].items():
+        je = [f"{f['table3'][o]['J_e'] * 1e6:.3f}" if "J_e" in f["table3"][o] else f["table3"][o]["status"]
+              for f in fits.values()]
+        ju = [f"{f['table3'][o]['J_u']:.3f}" if "J_u" in f["table3"][o] else "-" for f in fits.values()]
+        print(f"| {o} | {row['paper_J_e'] * 1e6:.2f} | " + " | ".join(je) + f" | {row['paper_J_u']:.2f} | "
+              + " | ".join(ju) + " |")
+
+    print("\nThe paper's findings: the share of each posterior in which each holds (at the optimum: yes/no)\n")
+    claims = list(first["findings"])
+    print("| finding | " + " | ".join(label[n] for n in fits) + " |")
+    print("|---|" + "---|" * len(fits))
+    for c in claims:
+        cells = []
+        for f in fits.values():
+            share = f.get("posterior", {}).get("findings", {}).get(c)
+            at = "yes" if f["findings"].get(c) else "no"
+            cells.append(f"{100 * share:.0f} % ({at})" if share is not None else at)
+        print(f"| {c} | " + " | ".join(cells) + " |")
+
+    for n, f in fits.items():
+        print(f"\nWhat the data determine under {label[n]}: the singular values of the data's Jacobian per prior width "
+              "(below 1: the prior sets that direction), each with its largest parameters\n")
+        for s, d in zip(f["laplace"]["singular_values"], f["laplace"]["directions"]):
+            print(f"* {s:.3g}: " + ", ".join(f"{k} {v:+.2f}" for k, v in d.items()))
+
+    held = load(folder, "identified-luenberger.json")
+    if held is not None and "prediction" in held:
+        p = held["prediction"]
+        print(f"\nThe held-out prediction (fit to {', '.join(held['fit'])}, under {held['hypothesis']}): the AM rows' "
+              f"score, the sum of log(model / paper)^2 over their cells, {p['model']:.3f}, against the naive "
+              f"baseline's {p['naive_baseline']:.3f} (each AM row copied from its Luenberger counterpart's paper "
+              f"values): {'a prediction' if p['predicts'] else 'no skill beyond the baseline'}.")
+
+    refits = load(folder, "identified-roundings.json")
+    if refits is not None:
+        print(f"\nRefits under the paper's rounding (each Table 3 cell moved within +-0.005 of its printed value, "
+              f"{len(refits['refits'])} draws; a local refit from the default's optimum)\n")
+        names = list(refits["refits"][0]["unknowns"])
+        print("| draw | loss | " + " | ".join(names) + " | " + " | ".join(claims) + " |")
+        print("|---|---|" + "---|" * (len(names) + len(claims)))
+        for r in refits["refits"]:
+            print(f"| {r['rounding']} | {r['loss']:.2f} | " + " | ".join(f"{r['unknowns'][k]:.4g}" for k in names)
+                  + " | " + " | ".join("yes" if r["findings"].get(c) else "no" for c in claims) + " |")
+
+
+if __name__ == "__main__":
+    main()
