@@ -105,15 +105,22 @@ def rows(req: Request, progress=None):
 
 
 def _mount_rows(req: Request):
+    """AM RESO at 450 is replayed at each of the disturbance's phases the identification averages over
+    (:data:`adrc_mj.mount.identify.PHASES`; unless the overrides set the phase): its loop is chaotic, its J_e
+    moving by up to 5 % with the phase, and its cell is their mean ± std."""
+    from adrc_mj.mount.identify import PHASES
     from adrc_mj.mount.replay import replay_many
 
-    runs = [{"observer": o, "omega_o": paper_row(3, o)["omega_o"], "seed": s, "overrides": req.overrides}
-            for o in OBSERVERS for s in req.seeds]
-    results = replay_many(runs, scenario=req.scenario)
-    n = len(req.seeds)
-    for j, obs in enumerate(OBSERVERS):
-        mine = results[j * n:(j + 1) * n]
-        row = {"observer": obs, "omega_o": runs[j * n]["omega_o"], "paper": paper_row(3, obs)}
+    def overrides(obs):
+        if obs != "am-reso" or "mount.disturbance.phase" in req.overrides:
+            return [req.overrides]
+        return [{**req.overrides, "mount.disturbance.phase": p} for p in PHASES]
+    plan = {obs: [{"observer": obs, "omega_o": paper_row(3, obs)["omega_o"], "seed": s, "overrides": ov}
+                  for s in req.seeds for ov in overrides(obs)] for obs in OBSERVERS}
+    results = iter(replay_many([r for runs in plan.values() for r in runs], scenario=req.scenario))
+    for obs, runs in plan.items():
+        mine = [next(results) for _ in runs]
+        row = {"observer": obs, "omega_o": runs[0]["omega_o"], "paper": paper_row(3, obs)}
         bad = [r for r in mine if r.costs is None]
         if bad:
             yield {**row, "status": bad[0].status, "error": bad[0].error}
@@ -121,7 +128,7 @@ def _mount_rows(req: Request):
         for key in MOUNT_COSTS:
             values = [r.costs[key] for r in mine]
             row[key] = float(np.mean(values))
-            if n > 1:
+            if len(mine) > 1:
                 row[key + "_std"] = float(np.std(values))
         yield {**row, "status": "saturated" if row["saturated"] else "ok"}
 
@@ -132,7 +139,7 @@ def title(req: Request) -> list[str]:
     if req.mount:
         lines = [f"Table 3: the experiment replayed on the MuJoCo mount ({name}), costs over t >= 5 s; J_e and J_u "
                  f"as means over the window (the comparison), integrals beside; each cell: ours / paper "
-                 f"(difference)"]
+                 f"(difference); AM RESO: mean ± std over the disturbance's phase (its loop is chaotic)"]
     elif req.expected:
         lines = [f"Table {req.number}: {name}, expected values in closed form; each cell: mean ± one-run std / paper "
                  f"(difference, paper's distance from the mean in one-run std)"]

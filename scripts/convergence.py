@@ -1,7 +1,8 @@
 """Table 3's replay against its physics step: every cell at ``mount.substeps`` = 1, 2, 4, 8 and 32 (a step of
-Ts / n), for two noise seeds, and whether it is converged at the default.
+Ts / n), for two noise seeds (AM RESO, a chaotic loop: at each of the disturbance's phases the identification
+averages over), and whether it is converged at the default.
 
-A cell is converged at n where it is within 1 % of its value at 4 n, for every seed. A cell whose values over
+A cell is converged at n where it is within 1 % of its value at 4 n, for every seed (phase). A cell whose values over
 steps and seeds scatter (a limit cycle at the torque limit, a marginal loop) has no converged value: it is shown as
 its range over the finer steps and the seeds, and said to be so.
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from adrc_mj import OBSERVERS, replay_many
 from adrc_mj.core.paper import paper_omega
+from adrc_mj.mount.identify import PHASES
 from adrc_mj.mount.params import MountParams
 
 TOLERANCE = 0.01
@@ -27,7 +29,9 @@ def cells(scenario: str, steps: list[int], seeds: list[int]) -> tuple[dict, dict
     for n in steps:
         start = time.perf_counter()
         runs = [{"observer": o, "omega_o": paper_omega(o, "mount"), "seed": s, "overrides": {"mount.substeps": n}}
-                for o in OBSERVERS for s in seeds]
+                for o in OBSERVERS if o != "am-reso" for s in seeds]
+        runs += [{"observer": "am-reso", "omega_o": paper_omega("am-reso", "mount"),
+                  "overrides": {"mount.substeps": n, "mount.disturbance.phase": p}} for p in PHASES]
         for res in replay_many(runs, scenario=scenario):
             for cost in ("J_e", "J_u"):
                 value = res.costs[cost] if res.costs else None
@@ -44,7 +48,7 @@ def verdict(values: dict, n: int) -> str:
     if worst <= TOLERANCE:
         return f"converged ({100 * worst:.2f} % from {4 * n})"
     fine = [v for m, vs in values.items() if m >= n for v in vs]
-    return f"not converged: {min(fine):.4g} to {max(fine):.4g} over steps >= Ts/{n} and seeds"
+    return f"not converged: {min(fine):.4g} to {max(fine):.4g} over steps >= Ts/{n} and seeds (phases)"
 
 
 def main():
@@ -60,15 +64,16 @@ def main():
     report = {}
     for scenario in args.scenario.split(","):
         values, wall = cells(scenario, steps, seeds)
-        print(f"{scenario}: Table 3's cells (mean over seeds {seeds}; J_e in 1e-6 rad, J_u in N^2 m^2) against the "
-              f"substeps n of a 1 ms period; the default is n = {default}\n")
+        print(f"{scenario}: Table 3's cells (mean over seeds {seeds}, AM RESO's over the disturbance's {len(PHASES)} "
+              f"phases; J_e in 1e-6 rad, J_u in N^2 m^2) against the substeps n of a 1 ms period; the default is "
+              f"n = {default}\n")
         print("| observer | cost | " + " | ".join(f"n={n}" for n in steps) + f" | at n={default} |")
         print("|---|---|" + "---|" * len(steps) + "---|")
         for (obs, cost), by_n in values.items():
             scale = 1e6 if cost == "J_e" else 1.0
             shown = [f"{scale * np.mean(v):.4f}" if None not in v else "-" for v in (by_n[n] for n in steps)]
             print(f"| {obs} | {cost} | " + " | ".join(shown) + f" | {verdict(by_n, default)} |")
-        print("\nwall time per step count (6 observers x {} seeds, 20 s each): ".format(len(seeds))
+        print(f"\nwall time per step count ({(len(OBSERVERS) - 1) * len(seeds) + len(PHASES)} replays of 20 s): "
               + ", ".join(f"n={n} {wall[n]:.1f} s" for n in steps) + "\n")
         report[scenario] = {f"{o} {c}": {str(n): v for n, v in by_n.items()} for (o, c), by_n in values.items()}
     if args.json:

@@ -34,14 +34,15 @@ def main():
     print("The two hypotheses of the 75 rad/s (loss = half the sum of squared residuals in units of their scatter; "
           "sigma_hat: the cells' scatter the residuals imply)\n")
     print("| hypothesis | loss | data | priors | sigma_hat | free mode [rad/s] | AM RESO peak [rad/s] | effective "
-          "parameters | posterior: proposals, accepted, distinct |")
+          "parameters | posterior: proposals, kept, acceptance, distinct |")
     print("|---|---|---|---|---|---|---|---|---|")
     for n, f in fits.items():
         post = f.get("posterior", {})
         peak = f["table3"]["am-reso"].get("spectrum_peak")
         print(f"| {label[n]} | {f['loss']:.2f} | {f['data_loss']:.2f} | {f['prior_loss']:.2f} | {f['sigma_hat']:.3f} "
               f"| {f['unknowns']['mode']:.1f} | {peak:.1f} | {f['laplace']['effective_parameters']:.1f} | "
-              f"{post.get('proposals', '-')}, {post.get('accepted', '-')}, {post.get('distinct', '-')} |"
+              f"{post.get('proposals', '-')}, {post.get('kept', '-')}, "
+              f"{100 * post.get('acceptance', math.nan):.0f} %, {post.get('distinct', '-')} |"
               if peak is not None else f"| {label[n]} | {f['loss']:.2f} | ... | AM RESO did not finish |")
     if len(fits) == 2:
         (na, a), (nb, b) = fits.items()

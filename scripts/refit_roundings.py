@@ -2,7 +2,7 @@
 +-0.005 of its printed value (the printed digits are all the paper gives), a local refit from the committed
 optimum for each draw; which of the paper's findings survive. Writes ``models/identified-roundings.json``.
 
-    python scripts/refit_roundings.py [--draws 0,1,2] [--base models/identified.json]
+    python scripts/refit_roundings.py [--draws 0,1,2] [--base models/identified.json] [--jacobians 16]
                                       [--out models/identified-roundings.json]
 """
 import argparse
@@ -19,6 +19,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", default="0,1,2")
     parser.add_argument("--base", default=str(model_path("identified.json")), help="the fit to refit")
+    parser.add_argument("--jacobians", type=int, default=16, help="at most this many Jacobians per refit")
     parser.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "models" /
                                               "identified-roundings.json"))
     args = parser.parse_args()
@@ -29,7 +30,7 @@ def main():
         problem = ident.Problem(fit=base["fit"], free=base["free"], hypothesis=base["hypothesis"],
                                 targets=ident.paper_targets(base["fit"], rounding_seed=draw))
         x = [ident.PARAMETERS[n].to_fit(base["unknowns"][n]) for n in problem.free]
-        result = ident.identify(problem, start=x, progress=False)
+        result = ident.identify(problem, start=x, polish_nfev=args.jacobians, progress=False)
         best = result["best"]
         values = problem.values(best["x"])
         refits.append({"rounding": draw, "loss": best["loss"], "unknowns": {n: values[n] for n in problem.free},

@@ -4,7 +4,6 @@ source layout lists every module, and numba's cache stamp covers every source th
 import ast
 import importlib
 import inspect
-import re
 from pathlib import Path
 
 import numba

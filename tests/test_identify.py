@@ -104,9 +104,9 @@ def test_bad_problems_are_clear_errors(tmp_path):
 class _Gaussian:
     """A stand-in for Problem whose loss is a known Gaussian's, to check the sampler against it."""
 
-    def __init__(self, mean, cov):
+    def __init__(self, mean, cov, lower=None):
         self.mean, self.inv = np.asarray(mean), np.linalg.inv(cov)
-        self.lower, self.upper = self.mean - 50.0, self.mean + 50.0
+        self.lower, self.upper = self.mean - 50.0 if lower is None else np.asarray(lower), self.mean + 50.0
 
     def evaluate(self, X):
         X = np.atleast_2d(X)
@@ -116,11 +116,22 @@ class _Gaussian:
 
 def test_the_posterior_sampler_draws_a_known_density():
     mean, cov = np.array([1.0, -2.0]), np.array([[0.04, 0.018], [0.018, 0.09]])
-    post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=4000, seed=3, progress=False)
+    post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=6000, seed=3, progress=False)
     chain = np.array([r["x"] for r in post["chain"]])
-    assert 0.3 < post["acceptance"] < 0.95 and post["accepted"] <= post["distinct"] <= post["accepted"] + 1
+    assert 0.15 < post["acceptance"] < 0.5 and post["distinct"] <= post["accepted"] + 16
+    assert post["kept"] == len(post["chain"]) == 16 * (6000 // 16 - 6000 // 16 // 3)
     assert np.allclose(chain.mean(axis=0), mean, atol=0.03)
     assert np.allclose(np.cov(chain.T), cov, rtol=0.2, atol=0.004)
+
+
+def test_the_posterior_is_truncated_to_the_box_not_piled_on_its_faces():
+    # a flat-prior parameter whose posterior meets its box (the delay at 0): a half-normal, mean sigma sqrt(2/pi)
+    mean, cov = np.zeros(2), np.diag([0.04, 0.04])
+    post = posterior(_Gaussian(mean, cov, lower=[0.0, -50.0]), np.array([0.1, 0.0]), cov, proposals=6000, seed=5,
+                     progress=False)
+    first = np.array([r["x"][0] for r in post["chain"]])
+    assert first.min() > 0.0 and post["outside_box"] > 100  # clipping would pile them on 0
+    assert first.mean() == pytest.approx(0.2 * np.sqrt(2 / np.pi), rel=0.1)
 
 
 def test_findings_say_what_the_costs_show():
@@ -155,10 +166,7 @@ def test_a_rounding_draw_stays_within_the_printed_digits():
 
 
 def _committed(name):
-    try:
-        path = model_path(name)
-    except FileNotFoundError:
-        pytest.skip(f"models/{name} is not committed yet")
+    path = model_path(name)
     return path, json.loads(path.read_text())
 
 
@@ -184,6 +192,7 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     assert opt["search"]["converged"]
     post = data["posterior"]
     assert post["distinct"] >= 200 and 0.1 < post["acceptance"] < 0.95 and len(post["samples"]) == post["proposals"]
+    assert post["accepted"] + 1 >= post["distinct"] and post["outside_box"] < post["proposals"]
     assert len(data["laplace"]["singular_values"]) == len(data["free"]) and data["sigma_hat"] > 0
 
 
@@ -217,3 +226,22 @@ def test_laplace_reads_the_jacobian_in_prior_units():
     data = [i for i, n in enumerate(lap["residual_names"]) if not n.startswith("prior ")]
     assert np.allclose(lap["singular_values"], np.linalg.svd(J[data] * widths, compute_uv=False))
     assert 0 < lap["effective_parameters"] <= len(FREE) + 1e-9
+
+
+def test_am_reso_s_cell_is_its_mean_over_the_phases_and_fails_with_any():
+    from types import SimpleNamespace
+
+    from adrc_mj.mount.identify import PHASES, cell_costs, cell_runs
+    from adrc_mj.mount.scenario import ESTIMATED
+
+    runs = cell_runs(ESTIMATED, ["eso3", "am-reso"], paper_targets(), 20.0, True)
+    assert [r["overrides"].get("mount.disturbance.phase") for r in runs] == [None, *PHASES]
+    assert [r["record"] for r in runs] == [False] + [True] * len(PHASES)
+
+    def res(je, status="ok"):
+        return SimpleNamespace(costs=None if status in ("diverged", "unstable") else {"J_e": je, "J_u": 2 * je},
+                               status=status)
+    ok = cell_costs(["eso3", "am-reso"], [res(1.0), res(1.0), res(2.0), res(3.0), res(6.0), res(9.0)])
+    assert ok["eso3"]["J_e"] == 1.0 and ok["am-reso"]["J_e"] == 3.0 and ok["am-reso"]["J_u"] == 6.0
+    bad = cell_costs(["am-reso"], [res(1.0), res(1.0, "saturated"), res(1.0, "diverged"), res(1.0)])
+    assert bad["am-reso"]["status"] == "saturated" and "J_e" not in bad["am-reso"]

@@ -441,10 +441,11 @@ def test_table3_with_rows_that_could_not_be_computed_exits_nonzero(capsys):
     import warnings
 
     from adrc_mj.front.cli import main
+    from adrc_mj.mount.identify import PHASES
     with warnings.catch_warnings(record=True) as caught:  # MuJoCo's resets warn, one per simulation
         warnings.simplefilter("always")
         assert main(["table", "3", "--set", "mount.disturbance.amplitude=1e300"]) == 2
-    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == 6
+    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == 5 + len(PHASES)  # AM RESO per phase
     out, err = capsys.readouterr()
     assert out.count("| failed |") == 6 and "Table 3: no result for eso3, eso5, reso" in err
 

@@ -141,15 +141,17 @@ def test_parameters_and_versions(page):
     import mujoco
 
     from adrc_mj.mount.params import model_path
-    from adrc_mj.mount.identify import UNKNOWNS
+    from adrc_mj.mount.identify import FIXED, PARAMETERS
     tab = page[0]
     header, *rows = dom_table(tab, "unknowns")["rows"]
     fit = json.loads(model_path("identified.json").read_text())["unknowns"]
-    column = {name: header.index(name) for name in ("identified", "bounds", "why these bounds")}
-    assert [r[0] for r in rows] == list(UNKNOWNS)
-    for row, (name, u) in zip(rows, UNKNOWNS.items()):
-        assert float(row[column["identified"]]) == pytest.approx(fit[name], rel=5e-3)
-        assert row[column["bounds"]] == f"{u.low:g} to {u.high:g}" and row[column["why these bounds"]] == u.reason
+    column = {name: header.index(name) for name in ("identified", "box", "why")}
+    assert [r[0] for r in rows] == list(PARAMETERS) + list(FIXED)
+    for row, (name, u) in zip(rows, PARAMETERS.items()):
+        assert float(row[column["identified"]]) == pytest.approx(fit[name], rel=5e-4)
+        assert row[column["box"]] == f"{u.low:g} to {u.high:g}" and row[column["why"]] == u.reason
+    for row, (name, f) in zip(rows[len(PARAMETERS):], FIXED.items()):
+        assert float(row[column["identified"]]) == f.value == fit[name] and row[column["why"]] == f.reason
     assert "Azimuth rotor inertia J1" in tab.inner_text("#model ~ table:not(#unknowns)")
     env = dict(dom_table(tab, "environment")["rows"][1:])
     assert env["adrc-mj"] == version("adrc-mj") and env["Python"] == platform.python_version()

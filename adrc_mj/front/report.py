@@ -126,28 +126,33 @@ def _video(info, command):
 
 
 def _parameters():
-    """The unknowns with their bounds, identified values, plausible ranges and reasons, then the hand-estimated
-    mount's parameters and sources as ``models/README.md`` tabulates them."""
-    from adrc_mj.mount.identify import UNKNOWNS
+    """The fitted unknowns with their boxes, priors, identified values, posterior ranges and reasons, the held
+    ones with theirs, then the hand-estimated mount's parameters and sources as ``models/README.md`` tabulates
+    them."""
+    from adrc_mj.mount.identify import FIXED, PARAMETERS
     from adrc_mj.mount.params import model_path
     fit = json.loads(model_path("identified.json").read_text())
-    spread = fit["uncertainty"]
-    header = ["unknown", "nominal", "bounds", "identified", "plausible range", "why these bounds"]
+    ranges = fit["posterior"]["parameters_5_50_95"]
+    header = ["unknown", "box", "prior", "identified", "posterior 5-95 %", "why"]
     rows = []
-    for name, u in UNKNOWNS.items():
-        low, high = spread["parameters"].get(name, (None, None))
-        rows.append([name, f"{u.nominal:.3g}", f"{u.low:g} to {u.high:g}",
-                     f"{fit['unknowns'][name]:.3g}" if name in fit["unknowns"] else "nominal (not fitted)",
-                     f"{low:.3g} to {high:.3g}" if low is not None else "", u.reason])
-    caption = (f"The parameters the paper does not give (<code>adrc_mj.mount.identify.UNKNOWNS</code>), identified by "
-               f"<code>adrc-mj identify</code> to Table 3's {', '.join(fit['fit'])} rows and the paper's findings "
-               f"(<code>models/identified.json</code>, loss {fit['loss']:.3g}); plausible range: the values of the "
-               f"{spread['members']} evaluations within a loss margin of {spread['margin']:.2g} of the best")
+    for name, p in PARAMETERS.items():
+        prior = ("the hypothesis's" if name == "mode" else "flat" if p.width is None else
+                 f"log-normal, {p.centre:g} x/ e^{p.width:g}" if p.log else f"{p.centre:g} +- {p.width:g}")
+        low, _, high = ranges[name]
+        rows.append([name, f"{p.low:g} to {p.high:g}", prior, f"{fit['unknowns'][name]:.4g}",
+                     f"{low:.3g} to {high:.3g}", p.reason])
+    rows += [[name, "held", "", f"{f.value:g}", "", f.reason] for name, f in FIXED.items()]
+    post = fit["posterior"]
+    caption = (f"The parameters the paper does not give (<code>adrc_mj.mount.identify.PARAMETERS</code> and "
+               f"<code>FIXED</code>), identified by <code>adrc-mj identify</code> under {fit['hypothesis']} to "
+               f"Table 3's {', '.join(fit['fit'])} rows and the paper's findings (<code>models/identified.json</code>, "
+               f"loss {fit['loss']:.3g}); posterior: {post['distinct']} distinct states of {post['proposals']} "
+               f"proposals (independence Metropolis-Hastings)")
     out = [_table(header, rows, caption, "unknowns")]
     readme = model_path("README.md").read_text()
     section = readme.split("\n## Parameters\n", 1)[1].split("\n## ", 1)[0]
     out.append("<p>The hand-estimated mount (<code>models/README.md</code>); the identified values above replace "
-               "its inertia split, mode, damping, disturbance, friction scales, timing and kp, kd.</p>\n")
+               "its inertia split, mode, damping, disturbance, friction level, timing and kp, kd.</p>\n")
     for block in _blocks(section):
         out.append(_table(block[1], block[2]) if block[0] == "table" else f"<p>{_inline(block[1])}</p>\n")
     return "".join(out)

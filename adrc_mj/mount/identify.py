@@ -28,13 +28,13 @@ and from draws from the priors, its finite-difference Jacobian one batch of repl
 best is the fit, and how many starts reach it says whether there is one basin. How each ended is recorded.
 
 **The uncertainty.** The Gauss-Newton (Laplace) covariance at the optimum, the singular values of the Jacobian in
-prior units and the parameter combinations they belong to; and a sampled posterior by independence
-Metropolis-Hastings: proposals from a Student t around the optimum with the Laplace covariance inflated, all
-evaluated as one batch (they do not depend on the chain), then accepted or rejected in order. Its size, acceptance
-and distinct samples are recorded, and each of the paper's findings is evaluated on every sample.
+prior units and the parameter combinations they belong to; and a sampled posterior by random-walk Metropolis,
+16 chains side by side (one batch of replays per round), steps shaped by the Laplace covariance and scaled in a
+burn-in. Its size, acceptance and distinct samples are recorded, and each of the paper's findings is evaluated on
+every sample.
 
 Every evaluation is appended to a JSON Lines log: a killed identification reruns the same path (the search, the
-proposals) and takes each known evaluation from the log, so it resumes to the same result.
+chains) and takes each known evaluation from the log, so it resumes to the same result.
 """
 from __future__ import annotations
 
@@ -59,6 +59,10 @@ SIGMA = 0.1
 FAIL = 10.0
 PROBES = (380.0, 600.0)
 PROBE_T = 8.0  # s: a destabilised loop shows within it; its J_e is over t >= 5 s, as at 450
+#: the disturbance's phases at which AM RESO at 450 is replayed, its cells and spectrum the mean over them: its loop
+#: is chaotic (a 1e-4 change of any parameter, or of the phase, moves its J_e by up to 5 %, every other cell by
+#: under 0.3 %), and the experiment's phase is unknown; four cut that jitter to about 2 %, a fifth of SIGMA
+PHASES = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 PEAK_BAND = (70.0, 80.0)
 PEAK_SEARCH = (50.0, 110.0)
 #: the paper's rounding: every cell of Table 3 is printed to two decimals
@@ -182,11 +186,16 @@ def paper_targets(observers=OBSERVERS, rounding_seed: int | None = None) -> dict
     return out
 
 
-def _peak(t, e, t_from) -> tuple[float, float]:
-    """The error spectrum's peak in :data:`PEAK_SEARCH` (rad/s) and how many times the band's (:data:`PEAK_BAND`)
-    largest amplitude it is (1: the peak is in the band)."""
-    k = t >= t_from
-    w, amp = amplitude_spectrum(t[k], e[k])
+def _peak(results, t_from) -> tuple[float, float]:
+    """The peak in :data:`PEAK_SEARCH` (rad/s) of the error's amplitude spectrum, averaged over ``results`` (runs
+    with their traces), and how many times the band's (:data:`PEAK_BAND`) largest amplitude it is (1: the peak is
+    in the band)."""
+    spectra = []
+    for res in results:
+        k = res.t >= t_from
+        w, amp = amplitude_spectrum(res.t[k], res.signals["e"][k])
+        spectra.append(amp)
+    amp = np.mean(spectra, axis=0)
     search = (w >= PEAK_SEARCH[0]) & (w <= PEAK_SEARCH[1])
     band = (w >= PEAK_BAND[0]) & (w <= PEAK_BAND[1])
     top = float(amp[search].max())
@@ -213,6 +222,33 @@ def findings(costs: dict) -> dict:
         paper = [paper_row(3, o)["J_u"] for o in OBSERVERS]
         out["the paper's J_u spread is out of reach (the model's is under half of it)"] = (
             max(ju) / min(ju) - 1 < 0.5 * (max(paper) / min(paper) - 1))
+    return out
+
+
+def cell_runs(scn: MountScenario, observers, targets: dict, T: float, traces: bool) -> list[dict]:
+    """Table 3's replays of ``observers`` on ``scn``, each at its omega_o over ``T``: AM RESO once per phase of
+    the disturbance in :data:`PHASES` (with its traces if ``traces``), the others once."""
+    runs = []
+    for o in observers:
+        overrides = [{"T": T, "mount.disturbance.phase": p} for p in PHASES] if o == "am-reso" else [{"T": T}]
+        runs += [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": scn, "overrides": ov,
+                  "record": traces and o == "am-reso"} for ov in overrides]
+    return runs
+
+
+def cell_costs(observers, results) -> dict:
+    """Each observer's cell from the results of :func:`cell_runs` (in its order; more may follow): J_e and J_u,
+    the means over AM RESO's phases (where every phase finished), the status (the first that is not ``ok``, if
+    one is not) and ``results``, the runs it is made of."""
+    out, k = {}, 0
+    for o in observers:
+        n = len(PHASES) if o == "am-reso" else 1
+        runs, k = results[k:k + n], k + n
+        worst = next((res for res in runs if res.status != "ok"), runs[0])
+        out[o] = {"status": worst.status, "results": runs}
+        if all(res.costs is not None for res in runs):
+            out[o].update(J_e=float(np.mean([res.costs["J_e"] for res in runs])),
+                          J_u=float(np.mean([res.costs["J_u"] for res in runs])))
     return out
 
 
@@ -282,7 +318,7 @@ class Problem:
     def config(self) -> dict:
         return {"fit": self.fit, "free": self.free, "hypothesis": self.hypothesis, "fixed": self.fixed,
                 "targets": self.targets, "T": self.T, "qualitative": self.qualitative, "prior": self.use_prior,
-                "sigma": SIGMA, "probes": PROBES, "probe_T": PROBE_T, "substeps": ESTIMATED.mount.substeps,
+                "sigma": SIGMA, "probes": PROBES, "probe_T": PROBE_T, "phases": PHASES, "substeps": ESTIMATED.mount.substeps,
                 "bounds": [self.lower.tolist(), self.upper.tolist()]}
 
     # ------------------------------------------------------------------ the log
@@ -332,11 +368,10 @@ class Problem:
 
     # ------------------------------------------------------------------ evaluation
     def runs(self, x) -> list[dict]:
-        """The replays that evaluate ``x``: each fitted observer at its omega_o (AM RESO with its trace), and AM
+        """The replays that evaluate ``x``: Table 3's cells of the fitted observers (:func:`cell_runs`), and AM
         RESO at the probe bandwidths."""
         scn = self.scenario(x)
-        runs = [{"observer": o, "omega_o": self.targets[o]["omega_o"], "scenario": scn, "overrides": {"T": self.T},
-                 "record": o == "am-reso" and self.qualitative} for o in self.fit]
+        runs = cell_runs(scn, self.fit, self.targets, self.T, self.qualitative)
         if self.qualitative:
             runs += [{"observer": "am-reso", "omega_o": w, "scenario": scn, "overrides": {"T": PROBE_T}}
                      for w in PROBES]
@@ -380,27 +415,25 @@ class Problem:
 
     def _row(self, x, results) -> dict:
         r, costs = [], {}
-        base = None
-        for o, res in zip(self.fit, results):
-            tgt = self.targets[o]
-            if res.costs is None:
+        cells = cell_costs(self.fit, results)
+        for o in self.fit:
+            tgt, c = self.targets[o], cells[o]
+            costs[o] = {k: c[k] for k in ("J_e", "J_u", "status") if k in c}
+            if "J_e" not in c:
                 r += [FAIL, FAIL]
-                costs[o] = {"status": res.status}
-                continue
-            c = res.costs  # a cell beyond FAIL (a limit cycle at the torque limit) counts as one that failed
+                continue  # a cell beyond FAIL (a limit cycle at the torque limit) counts as one that failed
             r += [max(-FAIL, min(FAIL, math.log(c[k] / tgt[k]) / SIGMA)) for k in ("J_e", "J_u")]
-            costs[o] = {"J_e": c["J_e"], "J_u": c["J_u"], "status": res.status}
-            if o == "am-reso":
-                base = res
         if self.qualitative:
-            if base is not None and base.status == "ok":
-                peak, ratio = _peak(base.t, base.signals["e"], self.scenario(x).t_from)
+            am = cells["am-reso"]
+            if am["status"] == "ok":
+                peak, ratio = _peak(am["results"], self.scenario(x).t_from)
                 r.append(min(FAIL, math.log(ratio) / math.log(2.0)))
                 costs["peak"], costs["peak_ratio"] = peak, ratio
+                costs["am-reso"]["J_e_phases"] = [res.costs["J_e"] for res in am["results"]]
             else:
                 r.append(FAIL)
-            probes = results[len(self.fit):]
-            j450 = costs.get("am-reso", {}).get("J_e", math.inf)
+            probes = results[-len(PROBES):]
+            j450 = am.get("J_e", math.inf)
             if any(p.status != "ok" for p in probes):
                 r.append(0.0)
             else:
@@ -576,38 +609,58 @@ def laplace(problem: Problem, x) -> dict:
             "effective_parameters": float(np.trace(hat))}
 
 
-def posterior(problem: Problem, x, cov, proposals: int = 480, seed: int = 1, inflate: float = 1.5,
-              df: float = 5.0, progress: bool = True) -> dict:
-    """Independence Metropolis-Hastings from the optimum ``x``: ``proposals`` draws from a Student t (``df``)
-    around ``x`` with the covariance ``inflate**2 cov`` (clipped into the box), evaluated as one batch, then
-    accepted in order with probability ``min(1, p(y) q(x) / (p(x) q(y)))``, ``p = exp(-loss)``. Returns the chain
-    (each state's vector and evaluation), its acceptance and distinct states."""
-    from scipy.stats import multivariate_t
+def posterior(problem: Problem, x, cov, proposals: int = 384, chains: int = 16, seed: int = 1,
+              progress: bool = True) -> dict:
+    """Random-walk Metropolis, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
+    round proposes one Gaussian step per chain (covariance ``scale^2 cov``), all evaluated as one batch and
+    logged, and accepts each with probability ``min(1, p(y) / p(x))``, ``p = exp(-loss)`` inside the box and 0
+    outside it (a step out is rejected unevaluated). The first third of the rounds is burn-in, where the scale
+    adapts to an acceptance of 20-40 % (from 2.38 / sqrt(d), halved or grown by half per round); the states after
+    it, at a fixed scale, are the posterior.
 
+    Why not independence sampling from the Laplace picture: the loss is not quadratic at its scale. AM RESO's loop
+    saturates over much of the Laplace ellipsoid (the loss jumps by 100 and more), so a proposal drawn from it
+    is accepted a few times in a hundred; local steps follow the ridge the data leave."""
     x = np.asarray(x, dtype=float)
-    shape = inflate**2 * np.asarray(cov) + 1e-12 * np.eye(len(x))
-    q = multivariate_t(loc=x, shape=shape, df=df, seed=seed)
-    draws = np.clip(np.atleast_2d(q.rvs(size=proposals)), problem.lower, problem.upper)
-    bar = _bar(progress, 1, "posterior")
-    rows = problem.evaluate(draws)
-    if bar is not None:
-        bar.update(1)
-        bar.close()
-    current = problem.evaluate(x)[0]
+    d = len(x)
+    rounds = max(3, -(-check_number("proposals", proposals, 1, integer=True) // chains))
+    burn = rounds // 3
+    chol = np.linalg.cholesky(np.asarray(cov) + 1e-12 * np.eye(d))
     rng = np.random.default_rng(seed)
-    chain, accepted = [], 0
-    log_q = q.logpdf
-    lq_current = float(log_q(x))
-    for y, row in zip(draws, rows):
-        log_ratio = (current["loss"] - row["loss"]) + (lq_current - float(log_q(y)))
-        if math.log(rng.uniform()) < log_ratio:
-            current, lq_current = row, float(log_q(y))
-            accepted += 1
-        chain.append(current)
-    distinct = len({tuple(r["x"]) for r in chain})
-    return {"method": "independence Metropolis-Hastings, Student t proposal (df 5) on the Laplace covariance x "
-                      f"{inflate:g}^2", "proposals": proposals, "accepted": accepted,
-            "acceptance": accepted / proposals, "distinct": distinct, "chain": chain}
+    states = [problem.evaluate(x)[0]] * chains
+    scale = 2.38 / math.sqrt(d)
+    kept, accepted, outside, tried = [], 0, 0, 0
+    bar = _bar(progress, rounds, "posterior")
+    for k in range(rounds):
+        steps = np.array([s["x"] for s in states]) + scale * rng.standard_normal((chains, d)) @ chol.T
+        inside = np.all((steps >= problem.lower) & (steps <= problem.upper), axis=1)
+        rows = iter(problem.evaluate(steps[inside]) if inside.any() else [])
+        u = rng.uniform(size=chains)
+        moved = 0
+        for c in range(chains):
+            if not inside[c]:
+                continue
+            row = next(rows)
+            if math.log(u[c]) < states[c]["loss"] - row["loss"]:
+                states[c] = row
+                moved += 1
+        if k < burn:  # adapt, then hold: the kept rounds are a Markov chain at one scale
+            rate = moved / chains
+            scale *= 0.5 if rate < 0.2 else 1.5 if rate > 0.4 else 1.0
+        else:
+            kept += states
+            accepted += moved
+            outside += int(chains - inside.sum())
+            tried += chains
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    distinct = len({tuple(r["x"]) for r in kept})
+    return {"method": f"random-walk Metropolis, {chains} chains from the optimum, Gaussian steps on the Laplace "
+                      f"covariance x {scale:.3g}^2 (adapted in {burn} burn-in rounds of {rounds})",
+            "proposals": rounds * chains, "kept": len(kept), "outside_box": outside, "accepted": accepted,
+            "acceptance": accepted / max(tried, 1), "distinct": distinct, "chain": kept}
 
 
 # ---------------------------------------------------------------------------------------------- the file
@@ -652,7 +705,8 @@ def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict
                 v = [r["costs"][o][c] for r in chain if c in r["costs"].get(o, {})]
                 if v:
                     cost_quantiles[f"{o} {c}"] = [float(np.quantile(v, q)) for q in (0.05, 0.5, 0.95)]
-        out["posterior"] = {k: post[k] for k in ("method", "proposals", "accepted", "acceptance", "distinct")}
+        out["posterior"] = {k: post[k] for k in ("method", "proposals", "kept", "outside_box", "accepted",
+                                                 "acceptance", "distinct")}
         out["posterior"].update(parameters_5_50_95=quantiles, costs_5_50_95=cost_quantiles,
                                 findings={c: sum(h) / len(h) for c, h in shares.items()},
                                 samples=[problem.values(r["x"]) for r in chain])
@@ -660,20 +714,22 @@ def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict
 
 
 def _table(problem: Problem, x, targets: dict) -> dict:
-    """Table 3 of all six observers at ``x`` (the fitted ones, the held-out ones predicted)."""
+    """Table 3 of all six observers at ``x`` (the fitted ones, the held-out ones predicted), AM RESO's cells the
+    means over :data:`PHASES` with each phase's J_e beside."""
     scn = problem.scenario(x)
-    runs = [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": scn, "overrides": {"T": problem.T},
-             "record": o == "am-reso"} for o in OBSERVERS]
+    cells = cell_costs(OBSERVERS, replay_many(cell_runs(scn, OBSERVERS, targets, problem.T, True),
+                                              nthread=problem.nthread))
     table = {}
-    for o, res in zip(OBSERVERS, replay_many(runs, nthread=problem.nthread)):
-        row = {"status": res.status, "fitted": o in problem.fit, "paper_J_e": targets[o]["J_e"],
+    for o, c in cells.items():
+        row = {"status": c["status"], "fitted": o in problem.fit, "paper_J_e": targets[o]["J_e"],
                "paper_J_u": targets[o]["J_u"]}
-        if res.costs is not None:
-            row.update(J_e=res.costs["J_e"], J_u=res.costs["J_u"],
-                       J_e_error=res.costs["J_e"] / targets[o]["J_e"] - 1,
-                       J_u_error=res.costs["J_u"] / targets[o]["J_u"] - 1)
-            if o == "am-reso" and res.status == "ok":
-                row["spectrum_peak"], row["spectrum_peak_over_band"] = _peak(res.t, res.signals["e"], scn.t_from)
+        if "J_e" in c:
+            row.update(J_e=c["J_e"], J_u=c["J_u"], J_e_error=c["J_e"] / targets[o]["J_e"] - 1,
+                       J_u_error=c["J_u"] / targets[o]["J_u"] - 1)
+            if o == "am-reso":
+                row["J_e_phases"] = [res.costs["J_e"] for res in c["results"]]
+                if c["status"] == "ok":
+                    row["spectrum_peak"], row["spectrum_peak_over_band"] = _peak(c["results"], scn.t_from)
         table[o] = row
     return table
 
