@@ -148,7 +148,7 @@ def test_parameters_and_versions(page):
     column = {name: header.index(name) for name in ("identified", "box", "why")}
     assert [r[0] for r in rows] == list(PARAMETERS) + list(FIXED)
     for row, (name, u) in zip(rows, PARAMETERS.items()):
-        assert float(row[column["identified"]]) == pytest.approx(fit[name], rel=5e-4)
+        assert float(row[column["identified"]]) == pytest.approx(fit[name], rel=1e-3)  # four digits
         assert row[column["box"]] == f"{u.low:g} to {u.high:g}" and row[column["why"]] == u.reason
     for row, (name, f) in zip(rows[len(PARAMETERS):], FIXED.items()):
         assert float(row[column["identified"]]) == f.value == fit[name] and row[column["why"]] == f.reason

@@ -99,10 +99,10 @@ def simulation_figure(results, path, zoom=(5.0, 5.6), title=None):
     return _finish(fig, path)
 
 
-def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=(46.9, 75.0), notes=()):
+def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=None, notes=()):
     """Figure 4: tracking error and control signal, each beside a zoom on ``zoom`` (s) where the 46.9 rad/s
-    oscillation can be read, and the error's amplitude spectrum (log scale, ``marks`` in rad/s), for each mount
-    Result over ``t >= t_from``."""
+    oscillation can be read, and the error's amplitude spectrum (log scale, ``marks``: {rad/s: label}, default
+    the disturbance and the paper's peak), for each mount Result over ``t >= t_from``."""
     from adrc_mj.core.metrics import ARCSEC, amplitude_spectrum
     fig, ax = _time_figure([["e", "ez"], ["tau", "tauz"], ["S", "S"]], (11, 10.5))
     _time_rows([(ax["e"], ax["ez"]), (ax["tau"], ax["tauz"])], results,
@@ -114,9 +114,10 @@ def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=(46.9, 75.0),
         w, A = amplitude_spectrum(r.t[k], r.e[k])
         spectrum.semilogy(w, A * ARCSEC, lw=0.8, **observer_style(r.observer))
         peak = max(peak, float(np.max(A[w <= w_max])) * ARCSEC)
-    for m in marks:
-        spectrum.axvline(m, color="0.4", ls=":", lw=0.8)
-        spectrum.text(m, 1.0, f" {m:g} rad/s", transform=spectrum.get_xaxis_transform(), va="top", fontsize=8)
+    for i, (m, label) in enumerate((marks or {46.9: "disturbance 46.9", 75.0: "paper's peak 75"}).items()):
+        spectrum.axvline(m, color="0.4", ls=":", lw=0.8)  # labels staggered: the free mode may sit next to 75
+        spectrum.text(m, 1.0 - 0.07 * i, f" {label} rad/s", transform=spectrum.get_xaxis_transform(), va="top",
+                      fontsize=8)
     spectrum.set_xlim(0, w_max)
     if peak > 0:  # else every run diverged and the panel is empty
         spectrum.set_ylim(peak * 10.0**-SPECTRUM_DECADES, peak * 3)
@@ -268,5 +269,10 @@ def paper_figure(scenario: str, out, seed: int = 0, overrides: dict | None = Non
                          f"{100 * res.costs['saturated']:.0f} % of the time (not drawn)")
         else:
             results.append(res)
-    mount_figure(results, path, notes=notes)
+    from adrc_mj.mount.scenario import mount_scenario
+    scn = mount_scenario("mount", overrides)
+    mode = round(scn.mount.axis.mode, 1)
+    mount_figure(results, path, notes=notes, marks={scn.mount.disturbance.omega: "disturbance "
+                                                    f"{scn.mount.disturbance.omega:g}", 75.0: "paper's peak 75",
+                                                    mode: f"free mode {mode:g}"})
     return path
