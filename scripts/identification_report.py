@@ -95,10 +95,14 @@ def main():
         print(f"\nRefits under the paper's rounding (each Table 3 cell moved within +-0.005 of its printed value, "
               f"{len(refits['refits'])} draws; a local refit from the default's optimum)\n")
         names = list(refits["refits"][0]["unknowns"])
-        print("| draw | loss | " + " | ".join(names) + " | " + " | ".join(claims) + " |")
-        print("|---|---|" + "---|" * (len(names) + len(claims)))
+        print("| draw | loss | search | " + " | ".join(names) + " | " + " | ".join(claims) + " |")
+        print("|---|---|---|" + "---|" * (len(names) + len(claims)))
         for r in refits["refits"]:
-            print(f"| {r['rounding']} | {r['loss']:.2f} | " + " | ".join(f"{r['unknowns'][k]:.4g}" for k in names)
+            s = r["search"]
+            ended = (f"converged ({s['nfev']} steps)" if s["converged"] else
+                     f"NOT converged: stopped after {s['nfev']} steps, {s['njev']} Jacobian(s)")
+            print(f"| {r['rounding']} | {r['loss']:.2f} | {ended} | "
+                  + " | ".join(f"{r['unknowns'][k]:.4g}" for k in names)
                   + " | " + " | ".join("yes" if r["findings"].get(c) else "no" for c in claims) + " |")
 
 
