@@ -11,7 +11,8 @@ import numba
 import adrc_mj
 from adrc_mj.core import jit
 
-ROOT = Path(adrc_mj.__file__).parent
+ROOT = Path(adrc_mj.__file__).parent  # the package as imported: the source tree, or site-packages after pip install .
+REPO = Path(__file__).resolve().parent.parent  # the clone: its docs, its pyproject, its source tree
 # each module's layer, by its dotted name's prefix (the longest prefix wins)
 LAYERS = {"adrc_mj.core": 0, "adrc_mj.study": 1, "adrc_mj.mount": 1, "adrc_mj.scenarios": 2, "adrc_mj.simulation": 2,
           "adrc_mj.tuning": 2, "adrc_mj.frequency": 2, "adrc_mj.tables": 2, "adrc_mj.front": 3, "adrc_mj.envs": 3,
@@ -86,7 +87,7 @@ def test_the_command_line_is_imported_by_nothing():
 
 def test_docs_source_layout_lists_every_module():
     """docs/api.md's tree (a folder's files indented under it) lists every module of the package, and no other."""
-    text = (ROOT.parent / "docs" / "api.md").read_text()
+    text = (REPO / "docs" / "api.md").read_text()
     tree = text.split("## Source layout", 1)[1].split("```", 2)[1]
     listed, folders = set(), []
     for line in tree.splitlines():
@@ -143,6 +144,8 @@ def test_the_wheel_installs_every_package():
     """A non-editable install (CI's, a user's ``pip install .``) ships only the packages pyproject lists: a folder
     left out imports from a clone and fails from the wheel."""
     import tomllib
-    listed = set(tomllib.loads((ROOT.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
-    folders = {module_name(p) for p in ROOT.rglob("__init__.py") if "__pycache__" not in p.parts}
+    listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    source = REPO / "adrc_mj"  # the clone's tree, not the installed package (which lacks what the list lacks)
+    folders = {".".join(p.parent.relative_to(REPO).parts) for p in source.rglob("__init__.py")
+               if "__pycache__" not in p.parts}
     assert folders | {"adrc_mj.models", "adrc_mj.envs"} == listed

@@ -19,9 +19,11 @@ apart, and a local search reads such a jump as a slope of thousands.
 * the priors of :data:`PARAMETERS`, ``(x - centre) / width`` in the fitted coordinate (log where marked), each
   from physics or the paper; a parameter with no prior (``width`` None) is flat within its box.
 
-The loss is half their sum of squares. Four unknowns the data cannot determine are held at physical values
-(:data:`FIXED`, each with its reason). The mount's free (two-mass) mode has two readings (:data:`HYPOTHESES`): the
-card's and the paper's (the structure resonates near 75 rad/s), a prior of 5 % around 75; or free, flat in 6-24 Hz.
+The loss is half their sum of squares. The inertia the paper gives and four unknowns the data cannot determine
+are held at physical values (:data:`FIXED`, each with its reason). The mount's free (two-mass) mode has two
+readings (:data:`HYPOTHESES`): the card's and the paper's (the structure resonates near 75 rad/s), a prior of
+5 % around 75; or free, flat in 6-24 Hz. AM RESO's cells and spectrum are means over the disturbance's phase
+(:data:`PHASES`): its loop is chaotic.
 
 **The search.** ``least_squares`` (trust region reflective, bounded) to its tolerances from the priors' centres
 and from draws from the priors, its finite-difference Jacobian one batch of replays on the compiled engine; the
