@@ -1,7 +1,8 @@
 """Compare the six observers on the telescope mount through the gymnasium env (Table 3 of the paper).
 
 Every observer runs as an ``ADRCPolicy`` agent on ``gymnasium.make("adrc_mj/TelescopeMount-v0")``; the numbers
-equal those of ``adrc-mj table 3`` because that command runs the same env and policy.
+equal those of ``adrc-mj table 3`` because that command runs the same env and policy. AM RESO, whose loop is
+chaotic, is the mean of one episode per phase of the disturbance (``adrc_mj.mount.identify.PHASES``), as there.
 
     python scripts/compare_observers.py [--json] [--seed N] [--set KEY=VALUE ...]
 """
@@ -9,10 +10,14 @@ import argparse
 import json
 
 import gymnasium as gym
+import numpy as np
 
 import adrc_mj  # noqa: F401  (registers adrc_mj/TelescopeMount-v0)
 from adrc_mj import OBSERVERS, ADRCPolicy
 from adrc_mj.core.paper import paper_row
+from adrc_mj.mount.identify import PHASES
+
+KEYS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
 
 
 def episode(env, policy, seed):
@@ -30,17 +35,22 @@ def main():
     parser.add_argument("--set", action="append", metavar="KEY=VALUE")
     args = parser.parse_args()
     overrides = dict(pair.split("=", 1) for pair in args.set or ())
-    env = gym.make("adrc_mj/TelescopeMount-v0", overrides=overrides)
     rows = []
     for obs_name in OBSERVERS:
         paper = paper_row(3, obs_name)
-        policy = ADRCPolicy.for_env(env, obs_name, paper["omega_o"])
-        info, diverged = episode(env, policy, args.seed)
-        row = {"observer": obs_name, "omega_o": paper["omega_o"], "paper": paper}
-        if diverged:
-            row["status"] = f"diverged at t={info['t']:.2f} s"
+        phases = (PHASES if obs_name == "am-reso" and "mount.disturbance.phase" not in overrides else (None,))
+        row, infos = {"observer": obs_name, "omega_o": paper["omega_o"], "paper": paper}, []
+        for phase in phases:
+            env = gym.make("adrc_mj/TelescopeMount-v0", overrides={
+                **overrides, **({"mount.disturbance.phase": phase} if phase is not None else {})})
+            info, diverged = episode(env, ADRCPolicy.for_env(env, obs_name, paper["omega_o"]), args.seed)
+            env.close()
+            if diverged:
+                row["status"] = f"diverged at t={info['t']:.2f} s"
+                break
+            infos.append(info)
         else:
-            row.update({k: info[k] for k in ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")})
+            row.update({k: float(np.mean([i[k] for i in infos])) for k in KEYS})
         rows.append(row)
     if args.json:
         print(json.dumps(rows, indent=2))

@@ -115,10 +115,13 @@ def test_tables_hold_what_the_table_command_prints(page, number):
     assert len(dom_rows) == len(rows) == 6
     for ours, shown in zip(rows, dom_rows):  # every number, in the CLI's order: ours, std, paper, diff, sd
         assert NUMBER.findall(" ".join(shown)) == NUMBER.findall(" ".join(ours))
-        for name in costs:  # and each difference is ours against the paper's
+        for name in costs:  # and each difference is ours against the paper's, to the shown digits of ours
             d = dom_header.index(f"{name} diff")
-            mine, paper = float(NUMBER.match(shown[d - 2])[0]), float(shown[d - 1])
-            assert shown[d].split(",")[0] == f"{100 * (mine / paper - 1):+.1f}%"
+            shown_mine = NUMBER.match(shown[d - 2])[0]
+            mine, paper = float(shown_mine), float(shown[d - 1])
+            digits = len(shown_mine.split(".")[1]) if "." in shown_mine else 0
+            slack = 100 * 0.5 * 10.0**-digits / paper + 0.05  # ours rounded for display, the difference to 0.1 %
+            assert abs(float(shown[d].split(",")[0].rstrip("%")) - 100 * (mine / paper - 1)) <= slack
 
 
 def test_figures_and_video_are_embedded_and_decode(page):
