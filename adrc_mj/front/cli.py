@@ -315,7 +315,8 @@ def cmd_identify(args):
     if args.start is not None:  # a local refit from another fit's optimum
         from adrc_mj.mount.scenario import load_identified
         load_identified(args.start)  # a file that is no fit fails here, naming it
-        start = json.loads(open(args.start).read())["unknowns"]
+        with open(args.start) as fh:
+            start = json.load(fh)["unknowns"]
     log = args.log or (os.path.splitext(args.out)[0] + ".log.jsonl")
     problem = ident.Problem(fit=fit, free=free, hypothesis=args.hypothesis, targets=targets, log=log,
                             backend=args.backend)
