@@ -119,9 +119,19 @@ def test_the_posterior_sampler_draws_a_known_density():
     post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=6000, seed=3, progress=False)
     chain = np.array([r["x"] for r in post["chain"]])
     assert 0.15 < post["acceptance"] < 0.5 and post["distinct"] <= post["accepted"] + 16
-    assert post["kept"] == len(post["chain"]) == 16 * (6000 // 16 - 6000 // 16 // 3)
+    assert post["kept"] == len(post["chain"]) == 16 * (6000 // 16 - 8)
     assert np.allclose(chain.mean(axis=0), mean, atol=0.03)
     assert np.allclose(np.cov(chain.T), cov, rtol=0.2, atol=0.004)
+
+
+def test_a_longer_posterior_extends_a_shorter_ones_chains():
+    # the burn-in is fixed, so a rerun with more proposals repeats the logged rounds and goes on from them
+    mean, cov = np.zeros(2), np.diag([0.04, 0.04])
+    short = posterior(_Gaussian(mean, cov), mean, cov, proposals=16 * 12, seed=2, progress=False)
+    long = posterior(_Gaussian(mean, cov), mean, cov, proposals=16 * 20, seed=2, progress=False)
+    assert long["kept"] == 16 * 12 and long["chain"][:len(short["chain"])] == short["chain"]
+    with pytest.raises(ValueError, match="proposals=128 is 8 round"):
+        posterior(_Gaussian(mean, cov), mean, cov, proposals=128, progress=False)
 
 
 def test_the_posterior_is_truncated_to_the_box_not_piled_on_its_faces():

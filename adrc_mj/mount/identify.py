@@ -611,22 +611,26 @@ def laplace(problem: Problem, x) -> dict:
             "effective_parameters": float(np.trace(hat))}
 
 
-def posterior(problem: Problem, x, cov, proposals: int = 384, chains: int = 16, seed: int = 1,
+def posterior(problem: Problem, x, cov, proposals: int = 384, chains: int = 16, seed: int = 1, burn_in: int = 8,
               progress: bool = True) -> dict:
     """Random-walk Metropolis, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
     round proposes one Gaussian step per chain (covariance ``scale^2 cov``), all evaluated as one batch and
     logged, and accepts each with probability ``min(1, p(y) / p(x))``, ``p = exp(-loss)`` inside the box and 0
-    outside it (a step out is rejected unevaluated). The first third of the rounds is burn-in, where the scale
+    outside it (a step out is rejected unevaluated). The first ``burn_in`` rounds are burn-in, where the scale
     adapts to an acceptance of 20-40 % (from 2.38 / sqrt(d), halved or grown by half per round); the states after
-    it, at a fixed scale, are the posterior.
+    it, at a fixed scale, are the posterior. The burn-in does not grow with ``proposals``, so a longer run repeats
+    a shorter one's rounds (from the log) and extends its chains.
 
     Why not independence sampling from the Laplace picture: the loss is not quadratic at its scale. AM RESO's loop
     saturates over much of the Laplace ellipsoid (the loss jumps by 100 and more), so a proposal drawn from it
     is accepted a few times in a hundred; local steps follow the ridge the data leave."""
     x = np.asarray(x, dtype=float)
     d = len(x)
-    rounds = max(3, -(-check_number("proposals", proposals, 1, integer=True) // chains))
-    burn = rounds // 3
+    burn = check_number("burn_in", burn_in, 1, integer=True)
+    rounds = -(-check_number("proposals", proposals, 1, integer=True) // chains)
+    if rounds <= burn:
+        raise ValueError(f"posterior proposals={proposals} is {rounds} round(s) of {chains} chains, none after the "
+                         f"{burn} burn-in rounds: give more than {burn * chains}")
     chol = np.linalg.cholesky(np.asarray(cov) + 1e-12 * np.eye(d))
     rng = np.random.default_rng(seed)
     states = [problem.evaluate(x)[0]] * chains
