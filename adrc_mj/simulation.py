@@ -88,7 +88,7 @@ def simulate(scenario="sim-clean", observer="am-eso5", omega_o: float | None = N
         c = {k: np.array([r[2][k] for r in runs]) for k in replay.COSTS}
     else:
         linear.check_request(scn, len(seeds), bytes_per_sample=8 * 8 if trace else 0)  # eight float64 signals
-        obs = make_observer(observer, omega_o, omega_r=scn.observer.omega_r)
+        obs = make_observer(observer, omega_o, **scn.observer.options(observer))
         with linear.one_blas_thread():
             run = linear.propagate(scn, obs, seeds)
             c = linear.costs(run)

@@ -45,7 +45,7 @@ def per_step_loop(observer, omega_o, dt=1e-4):
     """A plain per-step loop over the same scenario: ZOH observer, ZOH plant, eq. (3) every step."""
     scn = get_scenario("sim-clean")
     ref, dist, ctl = scn.reference, scn.disturbance, scn.controller
-    obs = make_observer(observer, omega_o, omega_r=scn.observer.omega_r).discretise(dt)
+    obs = make_observer(observer, omega_o, **scn.observer.options(observer)).discretise(dt)
     Ap = np.array([[0.0, 1.0], [-1.0, -2.0]])
     Mp = np.zeros((3, 3))
     Mp[:2, :2], Mp[1, 2] = Ap, 1.0

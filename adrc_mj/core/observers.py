@@ -15,6 +15,21 @@ control signal, so that the error dynamics of eq. (2) read ``e'' = f - u``. An o
 Names: ``eso<n>`` / ``am-eso<n>`` for 2 <= n <= 20, ``reso`` / ``am-reso`` (n = 5). High orders are refused where
 their repeated poles cannot be placed in double precision (see ``POLE_TOLERANCE``).
 
+Beyond the paper's six, the same core builds (``docs/observers.md``; the equations as the authors' code
+``k-lak/cascaded_eso_analysis`` has them, Łakomy & Madonski, ISA Trans. 109, 2021):
+
+* ``ceso<p>``, 1 <= p <= 8: the cascade ESO, p three-state ESOs in a chain, stage j at ``alpha^(j-1) omega_o``.
+  Stage 1 is driven by the measured error, stage j by stage j-1's output estimate (``filtered=False``: by the
+  measurement, the authors' "no filtering" form), and the earlier stages' disturbance estimates enter stage j as a
+  known input. Outputs: the last stage's e and e', the sum of the stages' f. ``ceso1`` is ``eso3``.
+* ``creso``: the cascade of two five-state RESOs, at ``omega_o`` (resonator ``omega_r``) and ``alpha omega_o``
+  (resonator ``omega_r2``), wired as the CESO.
+* ``kfeso<n>``, 2 <= n <= 10: the ESO of order n whose gain is the steady-state Kalman gain for white process noise
+  of intensity q on the last extended state and white measurement noise of intensity r. Its poles lie on a
+  Butterworth pattern of radius ``(q / r)^(1 / 2n)``; that radius is its ``omega_o``, so the noise ratio is
+  ``q / r = omega_o^(2n)`` and it is tuned on the same axis as the others.
+* any LTI observer a user registers (:func:`register_observer`), from its continuous or discrete matrices.
+
 Departures from the printed paper (each checked in ``tests/test_observers.py``):
 
 * Eqs. (4) and (7) print the innovation as ``l (y_hat - y)``, which makes ``A + l c`` unstable. We use
@@ -30,6 +45,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -37,8 +53,15 @@ from scipy.linalg import expm
 from adrc_mj.core.validation import check, check_number
 
 OBSERVERS = ("eso3", "eso5", "reso", "am-eso3", "am-eso5", "am-reso")
-_NAME = re.compile(r"^(?P<am>am-)?(?:(?P<reso>reso)|eso(?P<n>\d+))$")
+#: the observers beyond the paper's six that ``adrc-mj compare`` puts beside them
+BEYOND = ("ceso2", "ceso3", "ceso4", "ceso5", "creso", "kfeso3", "kfeso5")
+_NAME = re.compile(r"^(?:(?P<am>am-)?(?:(?P<reso>reso)|eso(?P<n>\d+))|(?P<creso>creso)|ceso(?P<p>\d+)"
+                   r"|kfeso(?P<k>\d+))$")
 RESO_ORDER = 5
+#: the most stages of a cascade ESO: stage p runs at alpha^(p-1) omega_o, a 128-fold spread at p = 8, alpha = 2
+MAX_STAGES = 8
+#: the highest order of a Kalman-gain ESO: its Riccati equation is solved at unit bandwidth and scaled
+MAX_KALMAN_ORDER = 10
 # A pole of multiplicity m moves by about eps^(1/m) of its size when its matrix is rounded to double precision:
 # the realised poles of eso<n> (multiplicity n) and am-eso<n> (2(n-1)) drift from their design as n grows.
 # They must stay within POLE_TOLERANCE (relative) of it: ESO n <= 11 and AM n <= 6 do at every omega_o in
@@ -125,12 +148,32 @@ def _am_matrices(A: np.ndarray, b: np.ndarray, kappa: np.ndarray, omega_o: float
 
 @dataclass(frozen=True)
 class ObserverParams:
-    """Parameters shared by the observers of a scenario (``omega_o`` is chosen per observer)."""
+    """Parameters shared by the observers of a scenario (``omega_o`` is chosen per observer); each observer takes
+    the ones that are its own (:meth:`options`)."""
 
-    omega_r: float = 15.0
+    omega_r: float = 15.0  # RESO's resonator (rad/s), eq. (5); the first stage's in creso
+    ceso_alpha: float = 2.0  # ceso<p>: stage j at alpha^(j-1) omega_o (2 in every version of the authors' code)
+    creso_alpha: float = 1.5  # creso: the second stage at alpha omega_o (the authors' code)
+    omega_r2: float = 30.0  # creso: the second stage's resonator (rad/s; the authors' code: 30 beside omega_r = 15)
+    filtered: bool = True  # cascades: stage j driven by stage j-1's estimate (False: by the measurement)
 
     def __post_init__(self):
-        check(self, "omega_r", 0, strict=True)
+        for name in ("omega_r", "omega_r2"):
+            check(self, name, 0, strict=True)
+        for name in ("ceso_alpha", "creso_alpha"):
+            check(self, name, 1)
+
+    def options(self, name: str) -> dict:
+        """The keyword arguments of :func:`make_observer` that observer ``name`` takes from these parameters."""
+        family = parse_name(name).family
+        if family == "ceso":
+            return {"alpha": self.ceso_alpha, "filtered": self.filtered}
+        if family == "creso":
+            return {"omega_r": self.omega_r, "omega_r2": self.omega_r2, "alpha": self.creso_alpha,
+                    "filtered": self.filtered}
+        if family == "user":
+            return {"params": self}
+        return {"omega_r": self.omega_r} if family == "reso" else {}
 
 
 class Unstable(ValueError):
@@ -163,6 +206,22 @@ def _check_placed(F: np.ndarray, pole: float, what: str) -> None:
                          f"at {pole:.4g}, come out between {poles.real.min():.4g} and {poles.real.max():.4g} "
                          f"(up to {100 * off:.0f} % off, allowed {100 * POLE_TOLERANCE:g} %): a pole of "
                          f"multiplicity {len(poles)} is that sensitive to rounding; use a lower order")
+
+
+def _check_placed_at(F: np.ndarray, poles: np.ndarray, what: str) -> None:
+    """ValueError unless every eigenvalue of ``F`` is within POLE_TOLERANCE (relative) of one of ``poles``."""
+    off = max(np.min(np.abs(lam - poles) / np.abs(poles)) for lam in np.linalg.eigvals(F))
+    if off > POLE_TOLERANCE:
+        raise ValueError(f"{what} cannot be represented in double precision: a pole comes out {100 * off:.0f} % "
+                         f"from its stage's design (allowed {100 * POLE_TOLERANCE:g} %); use fewer stages")
+
+
+def _check_radius(F: np.ndarray, radius: float, what: str) -> None:
+    """ValueError unless every eigenvalue of ``F`` lies within POLE_TOLERANCE of the circle ``|s| = radius``."""
+    off = np.abs(np.abs(np.linalg.eigvals(F)) / radius - 1.0).max()
+    if off > POLE_TOLERANCE:
+        raise ValueError(f"{what} cannot be represented in double precision: a pole's modulus is {100 * off:.0f} % "
+                         f"off its Butterworth radius (allowed {100 * POLE_TOLERANCE:g} %); use a lower order")
 
 
 def check_am_kappa(kappa, n: int | None = None) -> np.ndarray:
@@ -200,24 +259,33 @@ class DiscreteObserver:
 
 @dataclass(frozen=True)
 class Observer:
-    """A linear ESO: ``x' = F x + G [y, u]``, output ``C x = [e_hat, e_dot_hat, f_hat]``."""
+    """A linear ESO: ``x' = F x + G [y, u]``, output ``C x = [e_hat, e_dot_hat, f_hat]``. A user's observer given
+    in discrete time only has ``F = G = None`` and its ``discrete`` form, which runs only at that form's period."""
 
     name: str
     order: int
     omega_o: float
-    F: np.ndarray
-    G: np.ndarray
+    F: np.ndarray | None
+    G: np.ndarray | None
     C: np.ndarray
     omega_r: float | None = None
     kappa: np.ndarray | None = field(default=None, repr=False)
+    discrete: DiscreteObserver | None = field(default=None, repr=False)
 
     @property
     def size(self) -> int:
-        return self.F.shape[0]
+        return self.C.shape[1]
+
+    def continuous(self, what: str) -> "Observer":
+        """This observer if it has continuous matrices, else ValueError saying that ``what`` needs them."""
+        if self.F is None:
+            raise ValueError(f"observer {self.name} is given in discrete time only (Ts={self.discrete.Ts:g} s): "
+                             f"{what} needs its continuous matrices F, G; register it with them to use {what}")
+        return self
 
     @property
     def poles(self) -> np.ndarray:
-        return np.linalg.eigvals(self.F)
+        return np.linalg.eigvals(self.continuous("its continuous poles").F)
 
     def derivative(self, x: np.ndarray, y: float, u: float) -> np.ndarray:
         return self.F @ x + self.G @ np.array([y, u])
@@ -226,6 +294,11 @@ class Observer:
         """Exact ZOH discretisation (expm of the augmented matrix) for ``y`` and ``u`` held over ``Ts``."""
         if not (Ts > 0 and math.isfinite(Ts)):
             raise ValueError(f"sample period Ts={Ts} is not allowed: Ts > 0")
+        if self.F is None:
+            if not math.isclose(Ts, self.discrete.Ts, rel_tol=1e-12):
+                raise ValueError(f"observer {self.name} is given in discrete time at Ts={self.discrete.Ts:g} s; "
+                                 f"it cannot run at Ts={Ts:g} s")
+            return self.discrete
         m = self.size
         M = np.zeros((m + 2, m + 2))
         M[:m, :m], M[:m, m:] = self.F, self.G
@@ -233,47 +306,210 @@ class Observer:
         return DiscreteObserver(E[:m, :m], E[:m, m:], self.C, Ts)
 
 
-def parse_name(name: str) -> tuple[bool, bool, int]:
-    """``(am, resonant, order)`` of an observer name; ValueError naming the known ones otherwise."""
+class ObserverName(NamedTuple):
+    """What a name says: the ``family`` (eso, reso, ceso, creso, kfeso or user), the AM architecture, whether the
+    structure is resonant, the state dimension of its extended model (``order``) and its cascade ``stages``."""
+
+    family: str
+    am: bool
+    resonant: bool
+    order: int
+    stages: int = 1
+
+
+def _known() -> str:
+    users = f"; registered: {', '.join(sorted(_REGISTRY))}" if _REGISTRY else ""
+    return (f"known: {', '.join(OBSERVERS)}, [am-]eso<n> (2 <= n <= {MAX_ORDER}), ceso<p> (1 <= p <= {MAX_STAGES}), "
+            f"creso, kfeso<n> (2 <= n <= {MAX_KALMAN_ORDER}){users}")
+
+
+def parse_name(name: str) -> ObserverName:
+    """What observer ``name`` is; ValueError naming the known ones otherwise."""
+    if isinstance(name, str) and name in _REGISTRY:
+        return ObserverName("user", False, False, 0)
     match = _NAME.match(name) if isinstance(name, str) else None
     if match is None:
-        raise ValueError(f"unknown observer {name!r}; known: {', '.join(OBSERVERS)} (or [am-]eso<n>, 2 <= n <= {MAX_ORDER})")
+        raise ValueError(f"unknown observer {name!r}; {_known()}")
+    if match["p"] is not None:
+        p = int(match["p"])
+        if not 1 <= p <= MAX_STAGES:
+            raise ValueError(f"cascade stages p={p} in {name!r} is not allowed: 1 <= p <= {MAX_STAGES}")
+        return ObserverName("ceso", False, False, 3 * p, p)
+    if match["creso"] is not None:
+        return ObserverName("creso", False, True, 2 * RESO_ORDER, 2)
+    if match["k"] is not None:
+        n = int(match["k"])
+        if not 2 <= n <= MAX_KALMAN_ORDER:
+            raise ValueError(f"Kalman ESO order n={n} in {name!r} is not allowed: 2 <= n <= {MAX_KALMAN_ORDER}")
+        return ObserverName("kfeso", False, False, n)
     resonant = match["reso"] is not None
     n = RESO_ORDER if resonant else int(match["n"])
     if not 2 <= n <= MAX_ORDER:
         raise ValueError(f"observer order n={n} in {name!r} is not allowed: 2 <= n <= {MAX_ORDER} (the poles of "
                          f"higher orders cannot be placed in double precision)")
-    return match["am"] is not None, resonant, n
+    return ObserverName("reso" if resonant else "eso", match["am"] is not None, resonant, n)
 
 
-def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa=None) -> Observer:
+def kalman_gains(n: int, omega_o: float) -> np.ndarray:
+    """The steady-state Kalman gain of the chain ``z' = A_n z + w e_n``, ``y = z_1 + v``, with ``E[w w] = q``,
+    ``E[v v] = r`` and ``q / r = omega_o^(2n)`` (continuous Riccati equation). The gain scales as
+    ``l_i(omega_o) = l_i(1) omega_o^i``, so the equation is solved at unit bandwidth, where it is well conditioned."""
+    from scipy.linalg import solve_continuous_are
+
+    A, _, c = error_model(n)
+    Q = np.zeros((n, n))
+    Q[-1, -1] = 1.0
+    P = solve_continuous_are(A.T, c[:, None], Q, np.eye(1))  # the filter's Riccati equation is the dual LQR's
+    return (P @ c) * omega_o ** np.arange(1, n + 1)
+
+
+def _cascade(stages, filtered: bool):
+    """F, G, C of a cascade of observers ``(A, b, l)`` in the error domain, each of at least three states.
+
+    Stage j: ``z_j' = A_j z_j + b_j u + e_2 sum_{k<j} f_k + l_j (nu_j - z_j1)``, with ``nu_1 = y`` and
+    ``nu_j = z_{j-1,1}`` (``filtered``) or ``y``; out: the last stage's e and e', the sum of the stages' f."""
+    sizes = [len(l) for _, _, l in stages]
+    at = np.cumsum([0] + sizes)
+    m = at[-1]
+    F, G, C = np.zeros((m, m)), np.zeros((m, 2)), np.zeros((3, m))
+    for j, (A, b, l) in enumerate(stages):
+        rows = slice(at[j], at[j + 1])
+        F[rows, rows] = A - np.outer(l, np.eye(len(l))[0])
+        G[rows, 1] = b
+        for k in range(j):  # the earlier stages' disturbance estimates: a known input to e''
+            F[at[j] + 1, at[k] + 2] += 1.0
+        if j == 0 or not filtered:
+            G[rows, 0] = l
+        else:
+            F[rows, at[j - 1]] += l
+        C[2, at[j] + 2] = 1.0
+    C[0, at[-2]] = C[1, at[-2] + 1] = 1.0
+    return F, G, C
+
+
+def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa=None, *, alpha: float | None = None,
+                  omega_r2: float | None = None, filtered: bool = True, params: "ObserverParams | None" = None
+                  ) -> Observer:
     """Build an observer by name (``eso3``, ``eso5``, ``reso``, ``am-eso3``, ``am-eso5``, ``am-reso``,
-    or ``[am-]eso<n>`` for 2 <= n <= 20). ``omega_r`` is required by the resonant structures; ``kappa``
-    overrides the AM design parameters (default :func:`paper_kappa`)."""
-    am, resonant, n = parse_name(name)
+    ``[am-]eso<n>`` for 2 <= n <= 20, ``ceso<p>``, ``creso``, ``kfeso<n>``, or a name given to
+    :func:`register_observer`). ``omega_r`` is required by the resonant structures; ``kappa`` overrides the AM
+    design parameters (default :func:`paper_kappa`); ``alpha`` is a cascade's stage ratio (default 2 for
+    ``ceso<p>``, 1.5 for ``creso``), ``omega_r2`` creso's second resonator, ``filtered`` a cascade's wiring;
+    ``params`` the scenario's :class:`ObserverParams`, handed to a registered observer's builder."""
+    spec = parse_name(name)
     omega_o = check_omega(omega_o, "observer bandwidth omega_o")
-    if resonant:
+    cascade = spec.family in ("ceso", "creso")
+    if spec.family == "user":
+        obs = _REGISTRY[name](omega_o, params if params is not None else ObserverParams())
+        if not isinstance(obs, Observer) or obs.name != name:
+            raise ValueError(f"the builder registered as {name!r} returned {type(obs).__name__} "
+                             f"{getattr(obs, 'name', '')!r}: it must return lti_observer({name!r}, omega_o, ...)")
+        return obs
+    if kappa is not None and not spec.am:
+        raise ValueError(f"kappa is an Astolfi/Marconi parameter; {name} is not an AM observer")
+    if not cascade and (alpha is not None or omega_r2 is not None):
+        raise ValueError(f"alpha and omega_r2 are a cascade's parameters; {name} is not a cascade (ceso<p>, creso)")
+    if spec.resonant:
         if omega_r is None:
             raise ValueError(f"{name} needs a resonant frequency omega_r > 0; got omega_r=None")
         omega_r = check_number(f"{name}'s resonant frequency omega_r", omega_r, 0, strict=True)
     else:
         omega_r = None
-    A, b, c = error_model(n, omega_r)
-    if am:
-        kappa = check_am_kappa(paper_kappa(n) if kappa is None else kappa, n)
-        F, G, L = _am_matrices(A, b, kappa, omega_o)
-        C = L[:3]
+    n = spec.order
+    if cascade:
+        if alpha is None:
+            alpha = 2.0 if spec.family == "ceso" else 1.5
+        alpha = check_number(f"{name}'s stage ratio alpha", alpha, 1)
+        bandwidths = [check_omega(omega_o * alpha**j, f"{name}'s stage {j + 1} bandwidth alpha^{j} omega_o")
+                      for j in range(spec.stages)]
+        if spec.family == "ceso":
+            models = [error_model(3)] * spec.stages
+        else:
+            omega_r2 = check_number(f"{name}'s second resonator omega_r2", 2.0 * omega_r if omega_r2 is None
+                                    else omega_r2, 0, strict=True)
+            models = [error_model(RESO_ORDER, omega_r), error_model(RESO_ORDER, omega_r2)]
+        F, G, C = _cascade([(A, b, luenberger_gains(len(b), w)) for (A, b, _), w in zip(models, bandwidths)],
+                           filtered)
+        if spec.family == "ceso":  # block triangular: the stages' poles, each -w_j three times
+            _check_placed_at(F, np.repeat(bandwidths, 3) * -1.0, f"observer {name} at omega_o={omega_o:g}")
     else:
-        if kappa is not None:
-            raise ValueError(f"kappa is an Astolfi/Marconi parameter; {name} is a Luenberger observer")
-        l = luenberger_gains(n, omega_o)
-        F = A - np.outer(l, c)  # eq. (4) with the stable innovation l (y - y_hat)
-        G = np.column_stack([l, b])
-        C = np.eye(n)[:3]
-    if C.shape[0] < 3:  # n = 2 estimates no disturbance: f_hat = 0
-        C = np.vstack([C, np.zeros((3 - C.shape[0], C.shape[1]))])
-    pole = None if resonant else -1.0 if not am else _repeated_pole(kappa)
-    if pole is not None:  # a design with all poles at one place: are they there?
-        _check_placed(F, pole * omega_o, f"observer {name} at omega_o={omega_o:g}")
+        A, b, c = error_model(n, omega_r)
+        if spec.am:
+            kappa = check_am_kappa(paper_kappa(n) if kappa is None else kappa, n)
+            F, G, L = _am_matrices(A, b, kappa, omega_o)
+            C = L[:3]
+        else:
+            l = kalman_gains(n, omega_o) if spec.family == "kfeso" else luenberger_gains(n, omega_o)
+            F = A - np.outer(l, c)  # eq. (4) with the stable innovation l (y - y_hat)
+            G = np.column_stack([l, b])
+            C = np.eye(n)[:3]
+        if C.shape[0] < 3:  # n = 2 estimates no disturbance: f_hat = 0
+            C = np.vstack([C, np.zeros((3 - C.shape[0], C.shape[1]))])
+        pole = None if spec.resonant or spec.family == "kfeso" else -1.0 if not spec.am else _repeated_pole(kappa)
+        if pole is not None:  # a design with all poles at one place: are they there?
+            _check_placed(F, pole * omega_o, f"observer {name} at omega_o={omega_o:g}")
+        if spec.family == "kfeso":  # Butterworth: every pole at radius omega_o
+            _check_radius(F, omega_o, f"observer {name} at omega_o={omega_o:g}")
     _hurwitz_or_raise(F, f"observer {name} with omega_o={omega_o}, omega_r={omega_r}")
-    return Observer(name, n, float(omega_o), F, G, C, omega_r, kappa)
+    return Observer(name, n, float(omega_o), F, G, C, omega_r, kappa if spec.am else None)
+
+
+# ---------------------------------------------------------------------------------------------- a user's observer
+_REGISTRY: dict[str, Callable] = {}
+_USER_NAME = re.compile(r"^[a-z][a-z0-9_]*(?:-[a-z0-9_]+)*$")
+
+
+def lti_observer(name: str, omega_o: float, C, F=None, G=None, *, Ad=None, Bd=None, Ts: float | None = None
+                 ) -> Observer:
+    """An observer from its matrices, in the error domain (measurement ``y = e``, input the scaled ``u``; the model
+    ``e'' = f - u``): continuous ``x' = F x + G [y, u]`` or discrete ``x+ = Ad x + Bd [y, u]`` at period ``Ts``
+    (the predictive form of :class:`DiscreteObserver`), and the output map ``C x = [e_hat, e_dot_hat, f_hat]``.
+    Checked: shapes, finiteness, stability (F Hurwitz, or Ad within the unit circle)."""
+    C = _matrix(name, "C", C)
+    m = C.shape[1]
+    if C.shape[0] != 3:
+        raise ValueError(f"observer {name}: C must be (3, m), the map to [e_hat, e_dot_hat, f_hat]; got {C.shape}")
+    if (F is None) == (Ad is None):
+        raise ValueError(f"observer {name}: give F and G (continuous) or Ad, Bd and Ts (discrete), one of them")
+    if F is not None:
+        F, G = _matrix(name, "F", F, (m, m)), _matrix(name, "G", G, (m, 2))
+        _hurwitz_or_raise(F, f"observer {name}'s F")
+        return Observer(name, m, float(omega_o), F, G, C)
+    Ts = check_number(f"observer {name}'s sample period Ts", Ts, 0, strict=True)
+    Ad, Bd = _matrix(name, "Ad", Ad, (m, m)), _matrix(name, "Bd", Bd, (m, 2))
+    radius = np.abs(np.linalg.eigvals(Ad)).max()
+    if not radius < 1.0:
+        raise Unstable(f"observer {name}'s Ad has an eigenvalue of modulus {radius:.6g}, not < 1 (unstable)")
+    return Observer(name, m, float(omega_o), None, None, C, discrete=DiscreteObserver(Ad, Bd, C, Ts))
+
+
+def _matrix(name: str, what: str, value, shape=None) -> np.ndarray:
+    try:
+        M = np.array(value, dtype=float, ndmin=2)
+    except (TypeError, ValueError):
+        raise ValueError(f"observer {name}: {what} is not a numeric matrix") from None
+    if shape is not None and M.shape != shape:
+        raise ValueError(f"observer {name}: {what} must have shape {shape}; got {M.shape}")
+    if not np.isfinite(M).all():
+        raise ValueError(f"observer {name}: {what} has a NaN or infinite entry")
+    return M
+
+
+def register_observer(name: str, build: Callable[[float, ObserverParams], Observer]) -> None:
+    """Make ``name`` an observer everywhere a name is taken: ``build(omega_o, params)`` returns its
+    :class:`Observer` (usually :func:`lti_observer`) at bandwidth ``omega_o`` with the scenario's
+    :class:`ObserverParams`. The engine runs its exact discretisation at compiled speed, as the paper's six.
+    Registration lives in this process: parallel workers (a sweep's ``--jobs``, Dask, Ray) register it by importing
+    the module that registers it."""
+    if not (isinstance(name, str) and _USER_NAME.match(name)):
+        raise ValueError(f"observer name {name!r} is not allowed: lower-case letters, digits, '_' and '-'")
+    if _NAME.match(name):
+        raise ValueError(f"observer name {name!r} is a built-in observer's; choose another")
+    if not callable(build):
+        raise ValueError(f"register_observer({name!r}, build): build must be callable(omega_o, params)")
+    _REGISTRY[name] = build
+
+
+def unregister_observer(name: str) -> None:
+    """Forget a registered observer (KeyError if ``name`` is none)."""
+    del _REGISTRY[name]

@@ -31,9 +31,9 @@ SPECTRUM_DECADES = 4  # the mount spectrum's y-axis spans this far below its hig
 
 def observer_style(name: str) -> dict:
     """``{"color", "linestyle"}`` of an observer's lines, the same in every figure."""
-    am, _, n = parse_name(name)
-    return {"color": _HUES.get(name.removeprefix("am-"), _MORE_HUES[n % len(_MORE_HUES)]),
-            "linestyle": "--" if am else "-"}
+    spec = parse_name(name)
+    return {"color": _HUES.get(name.removeprefix("am-"), _MORE_HUES[(spec.order + spec.stages) % len(_MORE_HUES)]),
+            "linestyle": "--" if spec.am else ":" if spec.stages > 1 else "-"}
 
 
 def _label(r) -> str:

@@ -13,12 +13,13 @@ which is what the ZOH discretisation ``x_{k+1} = Ad x_k + Bd [y_k, u_k]`` of the
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from adrc_mj.core.controller import Controller
-from adrc_mj.core.observers import make_observer
+from adrc_mj.core.observers import ObserverParams, make_observer
 from adrc_mj.core.overrides import with_overrides
 from adrc_mj.core.validation import check_number
 from adrc_mj.mount import engine
@@ -52,8 +53,9 @@ class ADRCPolicy:
     compiled: the same code that runs the replay.
     """
 
-    def __init__(self, observer: str = "reso", omega_o: float = 80.0, *, omega_r: float = 46.9, Ts: float = 1e-3,
-                 controller: Controller | None = None, kappa=None, torque_limit: float = TORQUE_LIMIT, n: int = 1):
+    def __init__(self, observer: str = "reso", omega_o: float = 80.0, *, omega_r: float | None = None,
+                 Ts: float = 1e-3, controller: Controller | None = None, kappa=None,
+                 torque_limit: float = TORQUE_LIMIT, n: int = 1, params: ObserverParams | None = None):
         if controller is None:
             from adrc_mj.mount.scenario import MOUNT_SCENARIOS
             controller = MOUNT_SCENARIOS["mount"].controller
@@ -64,7 +66,12 @@ class ADRCPolicy:
         check_number("torque_limit", torque_limit, 0, strict=True)
         n = check_number("n", n, 1, MAX_BATCH, integer=True)
         Ts = check_number("Ts", Ts, 1e-6, 1.0)  # s: a sampled controller from 1 MHz to 1 Hz
-        self.observer = make_observer(observer, omega_o, omega_r=omega_r, kappa=kappa)
+        if params is None:  # the default scenario's observer parameters (omega_r = 46.9, the disturbance)
+            from adrc_mj.mount.scenario import MOUNT_SCENARIOS
+            params = MOUNT_SCENARIOS["mount"].observer
+        if omega_r is not None:
+            params = dataclasses.replace(params, omega_r=omega_r)
+        self.observer = make_observer(observer, omega_o, kappa=kappa, **params.options(observer))
         disc = self.observer.discretise(Ts)
         step = np.hstack([disc.Ad, disc.Bd])  # x+ = [Ad Bd] [x, y, u]
         om = np.vstack([step, disc.C @ step])  # ... and the next estimate C x+, in one product
@@ -79,11 +86,11 @@ class ADRCPolicy:
     def for_scenario(cls, scenario, observer: str, omega_o: float, n: int = 1, overrides: dict | None = None,
                      kappa=None) -> "ADRCPolicy":
         """The controller of a mount scenario (a :class:`~adrc_mj.mount.scenario.MountScenario`): its gains and
-        friction model (``controller.*``), omega_r (``observer.omega_r``), period and torque limit
+        friction model (``controller.*``), observer parameters (``observer.*``), period and torque limit
         (:data:`TORQUE_LIMIT` where the mount has none), with ``overrides`` of the controller and observer keys."""
         scn = with_overrides(scenario, _policy_overrides(overrides))
         limit = scn.mount.torque_limit if math.isfinite(scn.mount.torque_limit) else TORQUE_LIMIT
-        return cls(observer, omega_o, omega_r=scn.observer.omega_r, Ts=scn.mount.Ts, controller=scn.controller,
+        return cls(observer, omega_o, params=scn.observer, Ts=scn.mount.Ts, controller=scn.controller,
                    kappa=kappa, torque_limit=limit, n=n)
 
     @classmethod

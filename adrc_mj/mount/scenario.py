@@ -66,7 +66,8 @@ class MountScenario:
     reference: SineReference = field(default_factory=SineReference)
     controller: MountController = field(default_factory=lambda: MountController(kp=4.0, kd=4.0, J_hat=30.0,
                                                                                 t_on=0.0))
-    observer: ObserverParams = field(default_factory=lambda: ObserverParams(omega_r=46.9))
+    # the disturbance (46.9 rad/s); a cascade RESO's second stage at its second harmonic (the authors pair 15 with 30)
+    observer: ObserverParams = field(default_factory=lambda: ObserverParams(omega_r=46.9, omega_r2=93.8))
     mount: MountParams = field(default_factory=MountParams)
 
     def __post_init__(self):
