@@ -177,11 +177,17 @@ def h2_held(lti: LTI, output: str = "tau", input: str = "w") -> float:
     return math.sqrt(max(during + float(x_h @ W @ x_h), 0.0) / h)
 
 
+def observer_points(observers) -> list[tuple[str, float | None]]:
+    """``(name, omega_o)`` of each entry of ``observers``: a name (the paper's omega_o) or a ``(name, omega_o)``."""
+    return [(o, None) if isinstance(o, str) else tuple(o) for o in observers]
+
+
 def h2_table(scenario, observers=OBSERVERS, overrides: dict | None = None) -> list[dict]:
-    """One row per observer at the paper's omega_o: noise-to-torque and noise-to-estimate :func:`h2_held`."""
+    """One row per observer (a name at the paper's omega_o, or ``(name, omega_o)``): noise-to-torque and
+    noise-to-estimate :func:`h2_held`."""
     rows = []
-    for name in observers:
-        lti = loop_lti(scenario, name, overrides=overrides)
+    for name, omega_o in observer_points(observers):
+        lti = loop_lti(scenario, name, omega_o, overrides=overrides)
         rows.append({"observer": name, "omega_o": lti.omega_o, "hold": lti.hold, "h2_tau": h2_held(lti, "tau", "w"),
                      "h2_f_hat": h2_held(lti, "f_hat", "w")})
     return rows

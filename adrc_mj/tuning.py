@@ -17,7 +17,7 @@ from adrc_mj.simulation import simulate
 def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool, progress=None):
     """``omega_o -> costs``: means over ``seeds`` (common random numbers across calls), or with ``expected`` the
     closed-form expectations over all noise realisations; every cost ``inf`` where the observer or loop is
-    unstable. Cached, so a cost and its constraint share one run. ``progress(omega_o, costs)``, if given, is
+    unstable or its run diverges. Cached, so a cost and its constraint share one run. ``progress(omega_o, costs)``, if given, is
     called after each evaluation."""
 
     @functools.lru_cache(maxsize=None)
@@ -27,7 +27,7 @@ def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: 
                 out = expected_costs(scenario, observer, omega_o, overrides, std=False)
             else:
                 out = simulate(scenario, observer, omega_o, overrides, seeds=seeds, trace=False).summary()
-        except Unstable:
+        except (Unstable, FloatingPointError):  # an unstable observer or loop, or a run that lost the reference
             out = dict.fromkeys(COSTS, np.inf)
         if progress is not None:
             progress(omega_o, out)
@@ -72,9 +72,17 @@ def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: d
         best = int(np.argmin(values))
         raise ValueError(f"no omega_o in [{lo:g}, {hi:g}] brings {cost} of {observer} in {scenario} down to "
                          f"{target:g}: the least is {values[best] + target:.4g} at omega_o={np.exp(grid[best]):.4g}")
-    k = int(below[0])
-    if k == 0:
+    if below[0] == 0:
         raise ValueError(f"{cost} of {observer} is already below {target:g} at omega_o={lo:g}: lower the bracket")
+    # a crossing from a stable point above the target; where the points below it follow an unstable stretch, the
+    # target lies inside the unstable band and no omega_o gives it
+    crossings = [k for k in below if np.isfinite(values[k - 1]) and values[k - 1] > 0]
+    if not crossings:
+        k = int(below[0])
+        raise ValueError(f"{cost} of {observer} in {scenario} falls below {target:g} only where the loop turns stable "
+                         f"(unstable at omega_o={np.exp(grid[k - 1]):.4g}, {cost} = {values[k] + target:.4g} at "
+                         f"{np.exp(grid[k]):.4g}): no omega_o in [{lo:g}, {hi:g}] gives exactly {target:g}")
+    k = int(crossings[0])
     return float(np.exp(brentq(excess, grid[k - 1], grid[k], xtol=1e-6)))
 
 

@@ -49,3 +49,10 @@ def test_minimize_errors_name_the_problem():
         minimize("eso3", "sim-noisy", "J_e", max_J_u=-1.0)
     with pytest.raises(ValueError, match="cost 'J_x'"):
         minimize("eso3", "sim-noisy", "J_x")
+
+
+def test_a_target_inside_an_unstable_band_is_no_crossing():
+    # creso's binomial gains cannot hold its resonators below about omega_o = 19: there J_e jumps from unstable
+    # (inf) to under the target, and the stability edge is not an omega_o that gives the target
+    with pytest.raises(ValueError, match="only where the loop turns stable"):
+        tune("creso", "sim-clean", 0.01, bracket=(5.0, 100.0), points=9)

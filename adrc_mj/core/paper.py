@@ -38,7 +38,8 @@ def paper_omega(observer: str, scenario: str) -> float:
     table = SCENARIO_TABLE.get(scenario, 2 if scenario.startswith("sim-noisy") else None)
     if table is None or observer not in TABLES[table]["rows"]:
         raise ValueError(f"the paper gives no omega_o for observer {observer!r} in scenario {scenario!r}; "
-                         f"pass omega_o explicitly")
+                         f"give one (omega_o=..., --omega-o W, or NAME=W in a list of observers), or let "
+                         f"adrc-mj tune or adrc-mj compare find the one that reaches the paper's J_e")
     return TABLES[table]["rows"][observer][0]
 
 

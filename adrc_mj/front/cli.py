@@ -17,7 +17,8 @@ from adrc_mj.core.validation import check_seeds
 # Each command imports what it runs where it runs it: scipy, MuJoCo and the sweep's backends take about a second
 # to load, which neither ``adrc-mj --help`` nor a command that does not use them should wait for.
 _OBSERVER_HELP = ("eso3, eso5, reso, am-eso3, am-eso5, am-reso; any order n as eso<n> / am-eso<n> (n <= 20), "
-                  "resonant ones as reso / am-reso")
+                  "resonant ones as reso / am-reso; beyond the paper: ceso<p> (p <= 8 stages), creso, kfeso<n> "
+                  "(n <= 10) and any registered observer (docs/observers.md)")
 
 
 class _ScenarioNames:
@@ -138,6 +139,45 @@ def cmd_table(args):
         raise RuntimeError(f"Table {args.number}: no result for {', '.join(failed)} (see the status column)")
 
 
+def cmd_compare(args):
+    """Every observer tuned to each setting's J_e, as the paper tunes; rows printed and saved as they finish."""
+    from adrc_mj.compare import SETTINGS, compare, target
+    from adrc_mj.core.files import atomic_path, check_writable
+    from adrc_mj.core.observers import BEYOND, OBSERVERS
+    from adrc_mj.front.plots import compare_figure
+
+    settings = [s.strip() for s in args.setting.split(",") if s.strip()] if args.setting else list(SETTINGS)
+    observers = _observers(args.observer) if args.observer else list(OBSERVERS + BEYOND)
+    out = check_writable(args.out)
+    overrides = _overrides(args.set)
+    progress = _SearchProgress()
+    done = {s: [] for s in settings}
+    rows = compare(settings, observers, overrides,
+                   None if args.json else (lambda s, o, w, c: progress(f"{s} {o}", w, c)))
+    try:
+        for row in rows:
+            progress.close()
+            setting = row["setting"]
+            if not args.json and not done[setting]:
+                print(f"\n{setting}: every observer at J_e = {target(setting):g} (noise gain: RMS torque per RMS "
+                      f"encoder noise, N m/rad)\n\n| observer | omega_o | J_e | J_u | J_f | noise gain | status |"
+                      f"\n|---|---|---|---|---|---|---|", flush=True)
+            done[setting].append(row)
+            with atomic_path(out / f"compare-{setting}.json") as part:  # a crash loses at most this row's search
+                part.write_text(json.dumps(done[setting], indent=1))
+            if not args.json:
+                print("| " + " | ".join([row["observer"]] + [
+                    f"{row[k]:.4g}" if isinstance(row.get(k), float) else "-"
+                    for k in ("omega_o", "J_e", "J_u", "J_f", "noise_gain")] + [row["status"]]) + " |", flush=True)
+    finally:
+        progress.close()
+    figures = [compare_figure(done[s], str(out / f"compare-{s}.png"), overrides) for s in settings]
+    if args.json:
+        print(json.dumps([r for s in settings for r in done[s]], indent=2))
+    else:
+        print("\n" + "\n".join(figures))
+
+
 def _override_grid(pairs):
     """``--set KEY=V`` or ``KEY=V1,V2,...`` (one more axis of the grid)."""
     return {k: v.split(",") if "," in v else v for k, v in _overrides(pairs).items()}
@@ -252,13 +292,30 @@ def cmd_tune(args):
         print(json.dumps(rows, indent=2))
 
 
+def _observer_points(text):
+    """``O[=W][,O[=W]...]``: each observer at omega_o W (default: the paper's); None (the paper's six) when empty."""
+    if not text:
+        return None
+    items = [i.strip() for i in text.split(",") if i.strip()]
+    names = _observers(",".join(i.partition("=")[0].strip() for i in items))
+    out = []
+    for item, name in zip(items, names):
+        w = item.partition("=")[2].strip()
+        try:
+            out.append((name, float(w)) if w else name)
+        except ValueError:
+            raise ValueError(f"--observer {item!r}: omega_o {w!r} is not a number (write NAME=OMEGA_O)") from None
+    return out
+
+
 def cmd_bode(args):
     from adrc_mj.frequency import h2_table
     from adrc_mj.front.plots import bode_figure
     overrides = _overrides(args.set)
+    observers = _observer_points(args.observer)
     path = os.path.join(args.out, f"bode-{args.scenario}.png")
-    bode_figure(args.scenario, path, overrides=overrides)
-    rows = h2_table(args.scenario, overrides=overrides)
+    bode_figure(args.scenario, path, observers=observers, overrides=overrides)
+    rows = h2_table(args.scenario, **({"observers": observers} if observers else {}), overrides=overrides)
     if args.json:
         print(json.dumps(rows, indent=2))
         return
@@ -486,8 +543,21 @@ def _main(argv):
     common(p)
     p.set_defaults(func=cmd_tune)
 
+    p = sub.add_parser("compare", help="every observer tuned to the paper's J_e in each setting: J_u, J_f and the "
+                                       "noise gain at equal tracking")
+    p.add_argument("--setting", default=None, help="sim-clean, sim-noisy, mount, comma-separated (default: all three)")
+    p.add_argument("--observer", default=None, help="O[,O...] (default: the paper's six and ceso2-5, creso, "
+                                                    "kfeso3, kfeso5). " + _OBSERVER_HELP)
+    p.add_argument("--out", default="figures", help="folder of compare-SETTING.json and compare-SETTING.png")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.set_defaults(func=cmd_compare)
+
     p = sub.add_parser("bode", help="the six observers' closed-loop frequency responses and noise H2 norms")
     p.add_argument("--scenario", default="sim-noisy", choices=_SCENARIOS, metavar="SCENARIO", help="%(choices)s")
+    p.add_argument("--observer", default=None, metavar="O[=W][,O[=W]...]",
+                   help="observers, each at omega_o W (default: the paper's six at the paper's omega_o; a name "
+                        "the paper has no omega_o for needs its =W), e.g. eso3,ceso3=200")
     p.add_argument("--out", default="figures", help="folder of bode-SCENARIO.png")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario parameter")
     p.add_argument("--json", action="store_true", help="print the norms as JSON")

@@ -132,6 +132,22 @@ def mount_figure(results, path, t_from=5.0, zoom=(7.5, 8.0), marks=None, notes=(
     return _finish(fig, path)
 
 
+def compare_figure(rows, path, overrides: dict | None = None) -> str:
+    """The bench's figure in the paper's style: each observer of ``rows`` (one setting of
+    :func:`adrc_mj.compare.compare`) at its tuned omega_o, control error and control signal over time (Figures 1-2)
+    or the mount's Figure 4; the observers no omega_o could tune are named in the title."""
+    from adrc_mj.simulation import simulate
+    setting = rows[0]["setting"] if rows else ""
+    ok = [r for r in rows if r["status"] == "ok"]
+    results = [simulate(setting, r["observer"], r["omega_o"], overrides) for r in ok]
+    missing = [r["observer"] for r in rows if r["status"] != "ok"]
+    title = (f"{setting}: every observer tuned to J_e = {rows[0]['target_J_e']:g}" if rows else "no rows") + \
+        (f"; not tuned (no omega_o reaches it): {', '.join(missing)}" if missing else "")
+    if setting == "mount":
+        return mount_figure(results, path, notes=[title])
+    return simulation_figure(results, path, title=title)
+
+
 def _cost_labels(scenario) -> tuple[str, str]:
     """Axis labels of J_u and J_e: a linear scenario's costs are integrals over the run (:mod:`metrics`), the
     mount's are means over its window, as its Table 3."""
@@ -198,15 +214,17 @@ def _marks(scn) -> dict:
 
 
 def bode_figure(scenario, path, omegas=None, observers=None, overrides: dict | None = None):
-    """Magnitude and phase of w -> f_hat, w -> tau and tau* -> e for every observer (paper omega_o), with
+    """Magnitude and phase of w -> f_hat, w -> tau and tau* -> e for every observer (a name at the paper's omega_o,
+    or ``(name, omega_o)``), with
     omega_r (and for the mount the disturbance and the axis's free mode) marked; by default from 0.1 rad/s up to
     1e4 rad/s or the model's ``omega_max``, whichever is lower."""
-    from adrc_mj.frequency import CHANNELS, UNITS, freqresp, loop_lti, omega_grid
+    from adrc_mj.frequency import CHANNELS, UNITS, freqresp, loop_lti, observer_points, omega_grid
     from adrc_mj.mount.scenario import MountScenario
     from adrc_mj.scenarios import get_scenario
     scn = get_scenario(scenario, overrides)
-    names = observers or OBSERVERS
-    ltis = [loop_lti(scn, name) for name in names]
+    points = observer_points(observers or OBSERVERS)
+    names = [name for name, _ in points]
+    ltis = [loop_lti(scn, name, omega_o) for name, omega_o in points]
     top = min(1e4, min(lti.omega_max for lti in ltis))
     w = omega_grid(np.logspace(-1, np.log10(top), 600) if omegas is None else omegas)
     fig, axes = plt.subplots(len(CHANNELS), 2, figsize=(12, 10.5), sharex=True, layout="constrained")
