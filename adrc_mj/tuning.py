@@ -74,16 +74,16 @@ def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: d
                          f"{target:g}: the least is {values[best] + target:.4g} at omega_o={np.exp(grid[best]):.4g}")
     if below[0] == 0:
         raise ValueError(f"{cost} of {observer} is already below {target:g} at omega_o={lo:g}: lower the bracket")
-    # a crossing from a stable point above the target; where the points below it follow an unstable stretch, the
-    # target lies inside the unstable band and no omega_o gives it
-    crossings = [k for k in below if np.isfinite(values[k - 1]) and values[k - 1] > 0]
-    if not crossings:
-        k = int(below[0])
-        raise ValueError(f"{cost} of {observer} in {scenario} falls below {target:g} only where the loop turns stable "
-                         f"(unstable at omega_o={np.exp(grid[k - 1]):.4g}, {cost} = {values[k] + target:.4g} at "
-                         f"{np.exp(grid[k]):.4g}): no omega_o in [{lo:g}, {hi:g}] gives exactly {target:g}")
-    k = int(crossings[0])
-    return float(np.exp(brentq(excess, grid[k - 1], grid[k], xtol=1e-6)))
+    k = int(below[0])
+    w = float(np.exp(brentq(excess, grid[k - 1], grid[k], xtol=1e-6)))
+    # Brent's method converges on a sign change; where the cost jumps from an unstable (inf) omega_o to below the
+    # target without passing it (the stability edge of an observer that is good from its first stable omega_o),
+    # that is the edge, not an omega_o that gives the target
+    if not abs(costs(w)[cost] - target) <= 1e-3 * target:
+        raise ValueError(f"{cost} of {observer} in {scenario} jumps past {target:g} where the loop turns stable "
+                         f"(near omega_o={w:.4g}, {cost} = {costs(w)[cost]:.4g} there): no omega_o in [{lo:g}, "
+                         f"{hi:g}] gives {target:g}")
+    return w
 
 
 class AtBracketEdge(ValueError):

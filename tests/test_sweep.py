@@ -193,3 +193,20 @@ def test_a_grid_runs_each_point_once():
     runs = grid("sim-clean", ["eso3", "eso3"], [80.0, 90.0, 80], [0, 0, 1], {"T": ["10", "10.0", 10]})
     assert len(runs) == len({r.key for r in runs}) == 1 * 2 * 2 * 1
     assert parse_omegas("80,80") == [80.0, 80.0] and len(grid("sim-clean", ["eso3"], parse_omegas("80,80"), [0])) == 1
+
+
+def test_a_registered_observer_runs_in_the_sweeps_worker_processes(tmp_path):
+    from adrc_mj.core.observers import lti_observer, make_observer, register_observer, unregister_observer
+
+    def build(omega_o, params):  # defined here, so it travels to the workers by value, as a script's would
+        eso = make_observer("eso3", omega_o)
+        return lti_observer("user-eso", omega_o, eso.C, eso.F, eso.G)
+    register_observer("user-eso", build)
+    try:
+        runs = grid("sim-clean", ["user-eso", "eso3"], [80.0, 200.0], [0], SHORT)
+        sweep(runs, tmp_path / "s.jsonl", "local", n_jobs=2, progress=False)
+    finally:
+        unregister_observer("user-eso")
+    rows = {(r["observer"], r["omega_o"]): r for r in read_rows(tmp_path / "s.jsonl")}
+    for w in (80.0, 200.0):  # the user's copy of the ESO is the ESO
+        assert rows["user-eso", w]["status"] == "ok" and rows["user-eso", w]["J_e"] == rows["eso3", w]["J_e"]

@@ -54,5 +54,5 @@ def test_minimize_errors_name_the_problem():
 def test_a_target_inside_an_unstable_band_is_no_crossing():
     # creso's binomial gains cannot hold its resonators below about omega_o = 19: there J_e jumps from unstable
     # (inf) to under the target, and the stability edge is not an omega_o that gives the target
-    with pytest.raises(ValueError, match="only where the loop turns stable"):
+    with pytest.raises(ValueError, match="jumps past 0.01 where the loop turns stable"):
         tune("creso", "sim-clean", 0.01, bracket=(5.0, 100.0), points=9)

@@ -499,8 +499,8 @@ def register_observer(name: str, build: Callable[[float, ObserverParams], Observ
     """Make ``name`` an observer everywhere a name is taken: ``build(omega_o, params)`` returns its
     :class:`Observer` (usually :func:`lti_observer`) at bandwidth ``omega_o`` with the scenario's
     :class:`ObserverParams`. The engine runs its exact discretisation at compiled speed, as the paper's six.
-    Registration lives in this process: parallel workers (a sweep's ``--jobs``, Dask, Ray) register it by importing
-    the module that registers it."""
+    Registration lives in this process; a sweep hands the builders of the observers it runs to its worker
+    processes (pickled; a builder defined in a script travels by value)."""
     if not (isinstance(name, str) and _USER_NAME.match(name)):
         raise ValueError(f"observer name {name!r} is not allowed: lower-case letters, digits, '_' and '-'")
     if _NAME.match(name):
@@ -508,6 +508,11 @@ def register_observer(name: str, build: Callable[[float, ObserverParams], Observ
     if not callable(build):
         raise ValueError(f"register_observer({name!r}, build): build must be callable(omega_o, params)")
     _REGISTRY[name] = build
+
+
+def registered(names) -> dict:
+    """``{name: build}`` of the registered observers among ``names``: what a worker process must register."""
+    return {n: _REGISTRY[n] for n in names if n in _REGISTRY}
 
 
 def unregister_observer(name: str) -> None:

@@ -359,6 +359,21 @@ def run_batch(runs: list[Run]) -> list[dict]:
     return mount_rows(runs)
 
 
+class _Registering:
+    """A task that first registers the user's observers its runs name (:func:`register_observer`): a worker
+    process has not run the script that registered them."""
+
+    def __init__(self, task, builders: dict):
+        self.task, self.builders = task, builders
+
+    def __call__(self, *args):
+        from adrc_mj.core.observers import registered, register_observer
+        for name, build in self.builders.items():
+            if not registered([name]):
+                register_observer(name, build)
+        return self.task(*args)
+
+
 def _results(todo: list[Run], backend: str):
     """Rows in completion order. Linear runs are joblib tasks under the active backend, one run each; mount runs
     go in batches of :data:`MOUNT_BATCH` to the compiled engine, which threads over a batch by itself: locally
@@ -366,6 +381,10 @@ def _results(todo: list[Run], backend: str):
     batch per task. joblib's Ray backend can neither stream results nor keep its pool between calls (about 1.4 s
     each), so Ray gets its own futures, taken as they finish."""
     import joblib
+
+    from adrc_mj.core.observers import registered
+    builders = registered({r.observer for r in todo})
+    run_one_, run_batch_ = _Registering(run_one, builders), _Registering(run_batch, builders)
     is_mount = [_is_mount(r.scenario) for r in todo]
     mount = [r for r, m in zip(todo, is_mount) if m]
     batches = [mount[i:i + MOUNT_BATCH] for i in range(0, len(mount), MOUNT_BATCH)]
@@ -374,15 +393,15 @@ def _results(todo: list[Run], backend: str):
         for batch in batches:
             yield from mount_rows(batch)
         if linear:
-            yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_one)(r) for r in linear)
+            yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_one_)(r) for r in linear)
         return
     tasks = [[r] for r in linear] + batches
     if backend != "ray":
-        for rows in joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_batch)(t) for t in tasks):
+        for rows in joblib.Parallel(return_as="generator_unordered")(joblib.delayed(run_batch_)(t) for t in tasks):
             yield from rows
         return
     import ray
-    task = ray.remote(num_cpus=1)(run_batch)
+    task = ray.remote(num_cpus=1)(run_batch_)
     pending = [task.remote(t) for t in tasks]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
