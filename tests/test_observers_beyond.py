@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are
 
-from adrc_mj.core.observers import (BEYOND, ObserverParams, Unstable, error_model, lti_observer, make_observer,
+from adrc_mj.core.observers import (BEYOND, OBSERVERS, ObserverParams, Unstable, error_model, lti_observer, make_observer,
                                     parse_name, register_observer, unregister_observer)
 
 W_R = 15.0
@@ -178,3 +178,24 @@ def test_a_discrete_user_observer_runs_only_at_its_period():
         lti_observer("d", 1.0, eso.C, Ad=np.eye(2), Bd=eso.Bd, Ts=1e-3)
     with pytest.raises(ValueError, match="NaN"):
         lti_observer("d", 1.0, eso.C, F=np.full((3, 3), math.nan), G=np.zeros((3, 2)))
+
+
+def test_the_worked_example_in_the_docs_runs_and_prints_its_table():
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parent.parent / "docs" / "observers.md").read_text()
+    block = page.split("<!-- make_docs python: a user's observer beside the paper's six -->", 1)[1]
+    code, shown = re.findall(r"```(?:python|text)\n(.*?)```", block, re.S)[:2]
+    assert 15 <= len([line for line in code.splitlines() if line.strip()]) <= 25  # "about 20 lines"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True).stdout
+
+    def table(text):
+        return {cells[0]: cells[1:] for cells in (row.strip("| ").split(" | ") for row in text.splitlines()[2:])}
+    got, want = table(out), table(shown)
+    assert list(got) == [*OBSERVERS, "spread-eso"] and list(want) == list(got)
+    for name in got:  # the numbers the page quotes, to their printed digits
+        assert np.allclose([float(v) for v in got[name]], [float(v) for v in want[name]], rtol=2e-3), name
+    assert 0.4 < float(got["spread-eso"][0]) / float(got["eso3"][0]) < 0.8  # its fastest pole at 3 omega_o
