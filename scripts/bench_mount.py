@@ -1,6 +1,6 @@
 """Benchmark the mount engine against a bare ``mj_step`` loop on the same model, in the same run.
 
-    python scripts/bench_mount.py [--seconds 20] [--batch 64] [--repeat 3] [--json]
+    python scripts/bench_mount.py [--seconds 20] [--batch 64] [--repeat 3] [--json] [--observers]
 
 Timings, best of ``--repeat``, each per simulation-substep (one ``mj_step`` of one simulation):
   bare      ``mujoco.mj_step`` in a Python loop on one ``MjData``, nothing else: the baseline;
@@ -8,7 +8,11 @@ Timings, best of ``--repeat``, each per simulation-substep (one ``mj_step`` of o
             no control, no friction: the floor of a Python-driven batch;
   replay    one experiment replay (``replay_many`` of one run, RESO, LuGre, h_m_hat, one thread);
   replays   ``--batch`` replays in one ``replay_many`` call (mixed observers, all threads).
-Prints microseconds per simulation-substep and the ratios to the bare loop.
+Prints microseconds per simulation-substep and the ratios to the bare loop. ``--observers`` adds, for each observer
+beyond the paper's six, ``--batch`` replays of it against ``--batch`` replays of an ESO of the same state dimension
+(``eso<m>`` up to m = 6; above, where ESOs of high order peak until they lose the mount at this omega_o or cannot
+be built, ESO n = 3 with m - 3 decoupled stable states added), in the same run: the engine's cost per step depends
+only on that dimension.
 """
 from __future__ import annotations
 
@@ -21,9 +25,30 @@ import mujoco
 import numba
 from mujoco import batch as mjbatch
 
-from adrc_mj import OBSERVERS, replay_many
-from adrc_mj.mount.mjcf import load_model
+import numpy as np
+
+from adrc_mj import BEYOND, OBSERVERS, lti_observer, make_observer, register_observer, replay_many
+from adrc_mj.core.observers import parse_name
 from adrc_mj.core.paper import paper_omega
+from adrc_mj.mount.mjcf import load_model
+
+#: the omega_o of the observer timings: every new observer is stable there on the identified mount
+OMEGA = 150.0
+
+
+def same_size_eso(m: int) -> str:
+    """The name of an ESO of state dimension ``m`` (registered here where ``eso<m>`` cannot be built)."""
+    if m <= 6:
+        return f"eso{m}"
+
+    def build(omega_o, params):
+        eso = make_observer("eso3", omega_o)
+        F, G, C = np.zeros((m, m)), np.zeros((m, 2)), np.zeros((3, m))
+        F[:3, :3], G[:3], C[:, :3] = eso.F, eso.G, eso.C
+        F[3:, 3:] = -omega_o * np.eye(m - 3)  # decoupled, stable: the same dense products as a coupled m
+        return lti_observer(f"eso3-pad{m}", omega_o, C, F, G)
+    register_observer(f"eso3-pad{m}", build)
+    return f"eso3-pad{m}"
 
 
 def best(fn, repeat: int) -> float:
@@ -41,6 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=64, help="simulations of the batched timings (default 64)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing, best kept (default 3)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of text")
+    ap.add_argument("--observers", action="store_true", help="time each new observer against a same-size ESO")
     args = ap.parse_args(argv)
 
     model = load_model()
@@ -75,6 +101,19 @@ def main(argv=None) -> int:
            "mujoco_batch_us": t_floor * 1e6, "replay_us": t_one * 1e6, "replays_us": t_many * 1e6,
            "ratio_mujoco_batch": t_floor / t_bare, "ratio_replay": t_one / t_bare, "ratio_replays": t_many / t_bare,
            "mujoco": mujoco.__version__, "python": platform.python_version(), "machine": platform.machine()}
+    if args.observers:
+        def batch(name):
+            runs = [{"observer": name, "omega_o": OMEGA, "overrides": ov, "seed": k} for k in range(args.batch)]
+            lost = [r.status for r in replay_many(runs[:1], nthread=1) if r.status != "ok"]
+            if lost:  # a run that stops early would time fewer steps
+                raise SystemExit(f"{name} at omega_o={OMEGA:g} does not run to the end ({lost[0]}): no timing")
+            return best(lambda: replay_many(runs), args.repeat) / (substeps * args.batch)
+        out["observers"] = []
+        for name in BEYOND:
+            base = same_size_eso(parse_name(name).order)
+            t_new, t_base = batch(name), batch(base)
+            out["observers"].append({"observer": name, "baseline": base, "us": t_new * 1e6, "baseline_us": t_base * 1e6,
+                                     "ratio": t_new / t_base})
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
@@ -86,6 +125,12 @@ def main(argv=None) -> int:
     print(f"  one replay (N = 1, one thread)     {out['replay_us']:6.2f} us   ratio {out['ratio_replay']:.2f}")
     print(f"  {args.batch} replays in one batch          {out['replays_us']:6.2f} us   ratio "
           f"{out['ratio_replays']:.2f}")
+    if args.observers:
+        print(f"observers beyond the paper's six, {args.batch} replays at omega_o = {OMEGA:g}, against the same "
+              f"number of an ESO of the same state dimension:")
+        for r in out["observers"]:
+            print(f"  {r['observer']:8s} {r['us']:6.2f} us   {r['baseline']:11s} {r['baseline_us']:6.2f} us   "
+                  f"ratio {r['ratio']:.2f}")
     return 0
 
 

@@ -45,7 +45,8 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -276,7 +277,7 @@ class Observer:
     def size(self) -> int:
         return self.C.shape[1]
 
-    def continuous(self, what: str) -> "Observer":
+    def continuous(self, what: str) -> Observer:
         """This observer if it has continuous matrices, else ValueError saying that ``what`` needs them."""
         if self.F is None:
             raise ValueError(f"observer {self.name} is given in discrete time only (Ts={self.discrete.Ts:g} s): "
@@ -388,7 +389,7 @@ def _cascade(stages, filtered: bool):
 
 
 def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa=None, *, alpha: float | None = None,
-                  omega_r2: float | None = None, filtered: bool = True, params: "ObserverParams | None" = None
+                  omega_r2: float | None = None, filtered: bool = True, params: ObserverParams | None = None
                   ) -> Observer:
     """Build an observer by name (``eso3``, ``eso5``, ``reso``, ``am-eso3``, ``am-eso5``, ``am-reso``,
     ``[am-]eso<n>`` for 2 <= n <= 20, ``ceso<p>``, ``creso``, ``kfeso<n>``, or a name given to
