@@ -199,3 +199,23 @@ def test_the_worked_example_in_the_docs_runs_and_prints_its_table():
     for name in got:  # the numbers the page quotes, to their printed digits
         assert np.allclose([float(v) for v in got[name]], [float(v) for v in want[name]], rtol=2e-3), name
     assert 0.4 < float(got["spread-eso"][0]) / float(got["eso3"][0]) < 0.8  # its fastest pole at 3 omega_o
+
+
+def test_an_installed_packages_observer_is_known_by_name_on_first_use(monkeypatch):
+    import importlib.metadata
+
+    from adrc_mj.core import observers
+
+    class EntryPoint:  # what `[project.entry-points."adrc_mj.observers"] pkg-eso = "pkg:build"` installs
+        name = "pkg-eso"
+
+        def load(self):
+            return lambda w, p: lti_observer("pkg-eso", w, *[getattr(make_observer("eso3", w), k) for k in "CFG"])
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda group: [EntryPoint()] if group == observers.ENTRY_POINTS else [])
+    monkeypatch.setattr(observers, "_LOADED", False)
+    try:
+        assert parse_name("pkg-eso").family == "user"
+        assert np.array_equal(make_observer("pkg-eso", 30.0).F, make_observer("eso3", 30.0).F)
+    finally:
+        observers._REGISTRY.pop("pkg-eso", None)

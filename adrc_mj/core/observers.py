@@ -326,9 +326,9 @@ def _known() -> str:
 
 def parse_name(name: str) -> ObserverName:
     """What observer ``name`` is; ValueError naming the known ones otherwise."""
-    if isinstance(name, str) and name in _REGISTRY:
-        return ObserverName("user", False, False, 0)
     match = _NAME.match(name) if isinstance(name, str) else None
+    if match is None and isinstance(name, str) and (name in _REGISTRY or name in _installed()):
+        return ObserverName("user", False, False, 0)
     if match is None:
         raise ValueError(f"unknown observer {name!r}; {_known()}")
     if match["p"] is not None:
@@ -501,7 +501,8 @@ def register_observer(name: str, build: Callable[[float, ObserverParams], Observ
     :class:`Observer` (usually :func:`lti_observer`) at bandwidth ``omega_o`` with the scenario's
     :class:`ObserverParams`. The engine runs its exact discretisation at compiled speed, as the paper's six.
     Registration lives in this process; a sweep hands the builders of the observers it runs to its worker
-    processes (pickled; a builder defined in a script travels by value)."""
+    processes (pickled; a builder defined in a script travels by value). An installed package offers its
+    observers to every process, the command line included, as entry points of the group :data:`ENTRY_POINTS`."""
     if not (isinstance(name, str) and _USER_NAME.match(name)):
         raise ValueError(f"observer name {name!r} is not allowed: lower-case letters, digits, '_' and '-'")
     if _NAME.match(name):
@@ -509,6 +510,26 @@ def register_observer(name: str, build: Callable[[float, ObserverParams], Observ
     if not callable(build):
         raise ValueError(f"register_observer({name!r}, build): build must be callable(omega_o, params)")
     _REGISTRY[name] = build
+
+
+#: the entry-point group through which an installed package offers observers: ``name = "module:build"``
+ENTRY_POINTS = "adrc_mj.observers"
+
+
+def _installed() -> dict:
+    """Register the observers that installed packages offer (:data:`ENTRY_POINTS`), once per process, so that the
+    command line and every worker process know them by name; returns the registry."""
+    global _LOADED
+    if not _LOADED:
+        from importlib.metadata import entry_points
+        _LOADED = True
+        for ep in entry_points(group=ENTRY_POINTS):
+            if ep.name not in _REGISTRY:
+                register_observer(ep.name, ep.load())
+    return _REGISTRY
+
+
+_LOADED = False
 
 
 def registered(names) -> dict:
