@@ -179,3 +179,25 @@ def test_tune_reports_progress_per_evaluation():
     omega = tune("eso3", "sim-clean", 0.01, progress=lambda w, c: seen.append((w, c["J_e"])))
     assert len(seen) >= 25  # the scan's 25 points, then Brent's refinements
     assert any(w == pytest.approx(omega, rel=1e-5) and je == pytest.approx(0.01, rel=1e-4) for w, je in seen)
+
+
+def test_compare_tunes_each_observer_to_the_papers_je_and_saves_each_row(capsys, tmp_path):
+    rows = run_json(capsys, "compare", "--setting", "sim-clean", "--observer", "eso3,ceso2,creso",
+                    "--out", str(tmp_path))
+    by = {r["observer"]: r for r in rows}
+    for name in ("eso3", "ceso2"):
+        assert by[name]["status"] == "ok" and by[name]["J_e"] == pytest.approx(0.01, rel=1e-3)
+    assert by["eso3"]["omega_o"] == pytest.approx(paper_row(1, "eso3")["omega_o"], rel=0.02)
+    assert by["creso"]["status"] == "no omega_o reaches the target" and "turns stable" in by["creso"]["reason"]
+    assert json.loads((tmp_path / "compare-sim-clean.json").read_text()) == rows
+    assert (tmp_path / "compare-sim-clean.png").stat().st_size > 10_000
+    assert main(["compare", "--setting", "sim-cleen", "--out", str(tmp_path)]) == 2
+    assert "sim-cleen" in capsys.readouterr().err
+
+
+def test_bode_takes_any_observer_at_its_omega(capsys, tmp_path):
+    rows = run_json(capsys, "bode", "--scenario", "sim-noisy", "--observer", "eso3,ceso3=100", "--out", str(tmp_path))
+    assert [(r["observer"], r["omega_o"]) for r in rows] == [("eso3", paper_row(2, "eso3")["omega_o"]),
+                                                             ("ceso3", 100.0)]
+    assert main(["bode", "--observer", "ceso3", "--out", str(tmp_path)]) == 2  # the paper has no omega_o for it
+    assert "ceso3" in capsys.readouterr().err

@@ -219,3 +219,25 @@ def test_an_installed_packages_observer_is_known_by_name_on_first_use(monkeypatc
         assert np.array_equal(make_observer("pkg-eso", 30.0).F, make_observer("eso3", 30.0).F)
     finally:
         observers._REGISTRY.pop("pkg-eso", None)
+
+
+def test_the_new_observers_on_the_vector_env_under_one_stacked_policy_are_replay_many():
+    # three sizes (9, 10, 5 states) in one padded batch: the env, the batched policy and the replay agree bit for bit
+    import gymnasium as gym
+
+    from adrc_mj import ADRCPolicy, replay_many
+
+    names, short = ["ceso3", "creso", "kfeso5"], {"T": 5.4, "mount.encoder.noise_std": 5e-8}
+    runs = [{"observer": n, "omega_o": 150.0, "seed": 5 + i, "overrides": short} for i, n in enumerate(names)]
+    expected = replay_many(runs)
+    assert [r.status for r in expected] == ["ok"] * 3
+    vec = gym.make_vec("adrc_mj/TelescopeMount-v0", num_envs=3, vectorization_mode="vector_entry_point", T=5.4,
+                       mount__encoder__noise_std=5e-8)
+    policy = ADRCPolicy.stack([ADRCPolicy(n, 150.0) for n in names])
+    obs, _ = vec.reset(seed=5)
+    for _ in range(5400):
+        obs, _, term, trunc, info = vec.step(policy(obs))
+    assert trunc.all()
+    for i, r in enumerate(expected):
+        assert info["J_e"][i] == r.costs["J_e"] and info["J_u"][i] == r.costs["J_u"]
+    assert len({r.costs["J_e"] for r in expected}) == 3
