@@ -13,6 +13,8 @@ Settings: ``sim-clean`` (Table 1's plant, no noise), ``sim-noisy`` (Table 2's, e
 """
 from __future__ import annotations
 
+import json
+
 from adrc_mj.core.observers import BEYOND, OBSERVERS, Unstable, parse_name
 from adrc_mj.core.paper import TARGET_JE, paper_row
 
@@ -49,7 +51,7 @@ def compare_row(setting: str, observer: str, overrides: dict | None = None, prog
     _check_setting(setting)
     parse_name(observer)
     goal, expected = target(setting), setting == "sim-noisy"
-    row = {"setting": setting, "observer": observer, "target_J_e": goal}
+    row = {"setting": setting, "observer": observer, "target_J_e": goal, "overrides": dict(overrides or {})}
     try:
         omega = tune(observer, setting, goal, overrides, bracket=BRACKETS[setting], points=POINTS[setting],
                      expected=expected, progress=progress)
@@ -68,15 +70,24 @@ def compare_row(setting: str, observer: str, overrides: dict | None = None, prog
             "noise_gain": noise}
 
 
-def compare(settings=SETTINGS, observers=OBSERVERS + BEYOND, overrides: dict | None = None, progress=None):
+def compare(settings=SETTINGS, observers=OBSERVERS + BEYOND, overrides: dict | None = None, progress=None,
+            known=()):
     """Each ``(setting, observer)``'s :func:`compare_row`, as it is done (an interrupted bench keeps what it has).
-    ``progress(setting, observer, omega_o, costs)``, if given, is called after each evaluation of a search."""
+    A row of ``known`` (an earlier bench's) with the same setting, observer, target and overrides is handed out
+    again instead of recomputed, so a rerun resumes. ``progress(setting, observer, omega_o, costs)``, if given, is
+    called after each evaluation of a search."""
     settings, observers = list(settings), list(observers)
     for s in settings:
         _check_setting(s)
     for o in observers:
         parse_name(o)
+    reuse = {(r.get("setting"), r.get("observer"), r.get("target_J_e"), json.dumps(r.get("overrides"), sort_keys=True)): r
+             for r in known if isinstance(r, dict)}
     for setting in settings:
         for obs in observers:
+            key = (setting, obs, target(setting), json.dumps(dict(overrides or {}), sort_keys=True))
+            if key in reuse:
+                yield dict(reuse[key])
+                continue
             report = None if progress is None else (lambda w, c, s=setting, o=obs: progress(s, o, w, c))
             yield compare_row(setting, obs, overrides, report)

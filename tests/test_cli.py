@@ -191,6 +191,15 @@ def test_compare_tunes_each_observer_to_the_papers_je_and_saves_each_row(capsys,
     assert by["creso"]["status"] == "no omega_o reaches the target" and "turns stable" in by["creso"]["reason"]
     assert json.loads((tmp_path / "compare-sim-clean.json").read_text()) == rows
     assert (tmp_path / "compare-sim-clean.png").stat().st_size > 10_000
+    # a rerun into the same folder takes the rows it has (a new overrides key is a new row) and resumes
+    marked = [dict(rows[0], J_u=-1.0), rows[1]]  # a value only the file has: reused, not recomputed
+    (tmp_path / "compare-sim-clean.json").write_text(json.dumps(marked))
+    again = run_json(capsys, "compare", "--setting", "sim-clean", "--observer", "eso3,ceso2,creso",
+                     "--out", str(tmp_path))
+    assert again == marked + rows[2:]
+    (tmp_path / "compare-sim-clean.json").write_text("{}")
+    assert main(["compare", "--setting", "sim-clean", "--out", str(tmp_path)]) == 2
+    assert "no compare file" in capsys.readouterr().err
     assert main(["compare", "--setting", "sim-cleen", "--out", str(tmp_path)]) == 2
     assert "sim-cleen" in capsys.readouterr().err
 

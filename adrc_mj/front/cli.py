@@ -140,7 +140,8 @@ def cmd_table(args):
 
 
 def cmd_compare(args):
-    """Every observer tuned to each setting's J_e, as the paper tunes; rows printed and saved as they finish."""
+    """Every observer tuned to each setting's J_e, as the paper tunes; rows printed and saved as they finish, and
+    taken from those files again by a rerun into the same folder (it resumes)."""
     from adrc_mj.compare import SETTINGS, compare, target
     from adrc_mj.core.files import atomic_path, check_writable
     from adrc_mj.core.observers import BEYOND, OBSERVERS
@@ -152,8 +153,20 @@ def cmd_compare(args):
     overrides = _overrides(args.set)
     progress = _SearchProgress()
     done = {s: [] for s in settings}
+    known = []  # the rows of an earlier, interrupted bench in the same folder: reused where they match
+    for s in settings:
+        path = out / f"compare-{s}.json"
+        if path.is_file():
+            try:
+                rows = json.loads(path.read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                rows = None
+            if not isinstance(rows, list):
+                raise ValueError(f"{path} is no compare file (not a JSON list of rows): move it, or give another "
+                                 f"--out")
+            known += rows
     rows = compare(settings, observers, overrides,
-                   None if args.json else (lambda s, o, w, c: progress(f"{s} {o}", w, c)))
+                   None if args.json else (lambda s, o, w, c: progress(f"{s} {o}", w, c)), known)
     try:
         for row in rows:
             progress.close()
