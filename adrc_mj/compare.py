@@ -81,7 +81,7 @@ def compare(settings=SETTINGS, observers=OBSERVERS + BEYOND, overrides: dict | N
         _check_setting(s)
     for o in observers:
         parse_name(o)
-    reuse = {(r.get("setting"), r.get("observer"), r.get("target_J_e"), json.dumps(r.get("overrides"), sort_keys=True)): r
+    reuse = {(r.get("setting"), r.get("observer"), r.get("target_J_e"), json.dumps(r.get("overrides") or {}, sort_keys=True)): r
              for r in known if isinstance(r, dict)}
     for setting in settings:
         for obs in observers:
