@@ -81,8 +81,8 @@ def compare(settings=SETTINGS, observers=OBSERVERS + BEYOND, overrides: dict | N
         _check_setting(s)
     for o in observers:
         parse_name(o)
-    reuse = {(r.get("setting"), r.get("observer"), r.get("target_J_e"), json.dumps(r.get("overrides") or {}, sort_keys=True)): r
-             for r in known if isinstance(r, dict)}
+    reuse = {(r.get("setting"), r.get("observer"), r.get("target_J_e"),
+              json.dumps(r.get("overrides") or {}, sort_keys=True)): r for r in known if isinstance(r, dict)}
     for setting in settings:
         for obs in observers:
             key = (setting, obs, target(setting), json.dumps(dict(overrides or {}), sort_keys=True))
