@@ -210,3 +210,17 @@ def test_bode_takes_any_observer_at_its_omega(capsys, tmp_path):
                                                              ("ceso3", 100.0)]
     assert main(["bode", "--observer", "ceso3", "--out", str(tmp_path)]) == 2  # the paper has no omega_o for it
     assert "ceso3" in capsys.readouterr().err
+
+
+def test_the_bench_section_holds_what_compare_wrote(tmp_path):
+    from adrc_mj.compare import compare
+    from adrc_mj.front.report import _bench
+
+    rows = list(compare(["sim-clean"], ["eso3", "ceso2"]))
+    (tmp_path / "compare-sim-clean.json").write_text(json.dumps(rows))
+    html_ = _bench(tmp_path)
+    assert 'id="bench-sim-clean"' in html_ and html_.count("<tr>") == 3
+    for r in rows:
+        assert f"<td>{r['observer']}</td><td>{r['omega_o']:.4g}</td>" in html_
+    with pytest.raises(ValueError, match="no compare-SETTING.json"):
+        _bench(tmp_path / "nothing")

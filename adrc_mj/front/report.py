@@ -106,6 +106,28 @@ def _paper_table(number):
         f'<p class="note">{_inline(n)}</p>\n' for n in notes + tables.closing(req, done))
 
 
+def _bench(folder):
+    """The bench's tables from ``adrc-mj compare``'s files in ``folder`` (``compare-SETTING.json``), one per
+    setting, as the command prints them; ValueError where none is there."""
+    from adrc_mj.compare import SETTINGS
+    out = []
+    for setting in SETTINGS:
+        path = Path(folder) / f"compare-{setting}.json"
+        if not path.is_file():
+            continue
+        rows = json.loads(path.read_text())
+        body = [[r["observer"], *(f"{r[k]:.4g}" if isinstance(r.get(k), float) else "-"
+                                  for k in ("omega_o", "J_e", "J_u", "J_f", "noise_gain")), r["status"]]
+                for r in rows]
+        caption = (f"{setting}: every observer tuned to J_e = {rows[0]['target_J_e']:g}; noise gain: RMS torque per "
+                   f"RMS encoder noise (N m/rad)") if rows else setting
+        out.append(_table(["observer", "omega_o", "J_e", "J_u", "J_f", "noise gain", "status"], body,
+                          _inline(caption), f"bench-{setting}"))
+    if not out:
+        raise ValueError(f"--compare {str(folder)!r} has no compare-SETTING.json: run adrc-mj compare --out there")
+    return "".join(out) + f'<p class="note">{_inline("from `adrc-mj compare`; docs/observers.md says what they show")}</p>\n'
+
+
 def _data_uri(path, mime):
     return f"data:{mime};base64,{base64.b64encode(Path(path).read_bytes()).decode('ascii')}"
 
@@ -167,10 +189,11 @@ def _environment(command, started, wall_s):
     return _table(["what", "value"], rows, "What made this page", "environment")
 
 
-def build_report(out, quick=False, log=None, progress: bool = True) -> dict:
+def build_report(out, quick=False, log=None, progress: bool = True, compare=None) -> dict:
     """Write ``out/index.html`` (``out`` is made if missing), with progress lines on ``log`` (default: stderr)
-    and, with ``progress``, the video's progress bar. ``quick``: 2 s of video instead of 10. Returns ``path``,
-    ``bytes`` and ``wall_s``."""
+    and, with ``progress``, the video's progress bar. ``quick``: 2 s of video instead of 10. ``compare``: a folder
+    of ``adrc-mj compare`` files, whose tables get a section of their own. Returns ``path``, ``bytes`` and
+    ``wall_s``."""
     from adrc_mj.front.plots import bode_figure, paper_figure
     from adrc_mj.front.video import render_video
 
@@ -178,8 +201,10 @@ def build_report(out, quick=False, log=None, progress: bool = True) -> dict:
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"out={str(out)!r} is not allowed: it exists and is not a directory")
     check_writable(folder)  # before the minute of work, not after it
+    bench = _bench(compare) if compare is not None else ""
     seconds = QUICK_VIDEO_SECONDS if quick else VIDEO_SECONDS
-    command = shlex.join(["adrc-mj", "report", "--out", str(out), *(["--quick"] if quick else [])])
+    command = shlex.join(["adrc-mj", "report", "--out", str(out), *(["--quick"] if quick else []),
+                          *(["--compare", str(compare)] if compare is not None else [])])
     started = datetime.datetime.now(datetime.timezone.utc)
     t0 = time.perf_counter()
 
@@ -215,6 +240,7 @@ def build_report(out, quick=False, log=None, progress: bool = True) -> dict:
         '<p><a href="#tables">Tables</a> · <a href="#figures">Figures</a> · <a href="#video">Video</a> · '
         '<a href="#model">Model parameters</a> · <a href="#versions">Environment</a></p>\n',
         '<h2 id="tables">Tables</h2>\n', *tables,
+        *(['<h2 id="bench">The bench: every observer at equal tracking</h2>\n', bench] if bench else []),
         '<h2 id="figures">Figures</h2>\n', *figures,
         '<h2 id="video">Video</h2>\n', video,
         '<h2 id="model">Model parameters</h2>\n', _parameters(),
