@@ -17,8 +17,8 @@ from adrc_mj.simulation import simulate
 def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool, progress=None):
     """``omega_o -> costs``: means over ``seeds`` (common random numbers across calls), or with ``expected`` the
     closed-form expectations over all noise realisations; every cost ``inf`` where the observer or loop is
-    unstable or its run diverges. Cached, so a cost and its constraint share one run. ``progress(omega_o, costs)``, if given, is
-    called after each evaluation."""
+    unstable or its run diverges. Cached, so a cost and its constraint share one run. ``progress(omega_o, costs)``,
+    if given, is called after each evaluation."""
 
     @functools.lru_cache(maxsize=None)
     def costs(omega_o: float) -> dict:

@@ -64,7 +64,8 @@ def main():
         print(f"| {o} | {row['paper_J_e'] * 1e6:.2f} | " + " | ".join(je) + f" | {row['paper_J_u']:.2f} | "
               + " | ".join(ju) + " |")
 
-    print("\nThe paper's findings: the share of each posterior in which each holds (at the optimum: yes/no)\n")
+    print("\nThe paper's findings: the share of each posterior in which each holds, +- its standard error from the "
+          "spread of the 16 chains' own shares (at the optimum: yes/no)\n")
     claims = list(first["findings"])
     print("| finding | " + " | ".join(label[n] for n in fits) + " |")
     print("|---|" + "---|" * len(fits))
@@ -72,8 +73,10 @@ def main():
         cells = []
         for f in fits.values():
             share = f.get("posterior", {}).get("findings", {}).get(c)
+            se = f.get("posterior", {}).get("findings_se", {}).get(c)
             at = "yes" if f["findings"].get(c) else "no"
-            cells.append(f"{100 * share:.0f} % ({at})" if share is not None else at)
+            spread = f" +- {100 * se:.0f}" if se is not None else ""
+            cells.append(f"{100 * share:.0f}{spread} % ({at})" if share is not None else at)
         print(f"| {c} | " + " | ".join(cells) + " |")
 
     for n, f in fits.items():

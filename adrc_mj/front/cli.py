@@ -600,7 +600,7 @@ def _main(argv):
     p.add_argument("--draws", type=int, default=64, help="the first look: draws from the priors, one batch")
     p.add_argument("--starts", type=int, default=3, help="local searches, from the best draws")
     p.add_argument("--jacobians", type=int, default=16, help="Jacobians each local search may take at most")
-    p.add_argument("--posterior", type=int, default=384,
+    p.add_argument("--posterior", type=int, default=768,
                    help="posterior proposals, 16 chains' worth per round (0: none)")
     p.add_argument("--rounding", type=int, default=None,
                    help="fit Table 3 with each cell moved within its printed rounding, by this seed's draw")

@@ -125,7 +125,8 @@ def _bench(folder):
                           _inline(caption), f"bench-{setting}"))
     if not out:
         raise ValueError(f"--compare {str(folder)!r} has no compare-SETTING.json: run adrc-mj compare --out there")
-    return "".join(out) + f'<p class="note">{_inline("from `adrc-mj compare`; docs/observers.md says what they show")}</p>\n'
+    note = _inline("from `adrc-mj compare`; docs/observers.md says what they show")
+    return "".join(out) + f'<p class="note">{note}</p>\n'
 
 
 def _data_uri(path, mime):

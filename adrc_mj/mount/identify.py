@@ -611,7 +611,7 @@ def laplace(problem: Problem, x) -> dict:
             "effective_parameters": float(np.trace(hat))}
 
 
-def posterior(problem: Problem, x, cov, proposals: int = 384, chains: int = 16, seed: int = 1, burn_in: int = 8,
+def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, seed: int = 1, burn_in: int = 8,
               progress: bool = True) -> dict:
     """Random-walk Metropolis, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
     round proposes one Gaussian step per chain (covariance ``scale^2 cov``), all evaluated as one batch and
@@ -666,14 +666,15 @@ def posterior(problem: Problem, x, cov, proposals: int = 384, chains: int = 16, 
     return {"method": f"random-walk Metropolis, {chains} chains from the optimum, Gaussian steps on the Laplace "
                       f"covariance x {scale:.3g}^2 (adapted in {burn} burn-in rounds of {rounds})",
             "proposals": rounds * chains, "kept": len(kept), "outside_box": outside, "accepted": accepted,
-            "acceptance": accepted / max(tried, 1), "distinct": distinct, "chain": kept}
+            "acceptance": accepted / max(tried, 1), "distinct": distinct, "chains": chains, "chain": kept}
 
 
 # ---------------------------------------------------------------------------------------------- the file
 def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict:
     """The identification file: the best unknowns (and the scenario's ``overrides``), their residuals, Table 3 of
     all six observers (fitted or predicted), how the optimiser ended, the Laplace picture, the posterior's summary
-    (its samples' unknowns and costs) and the share of it in which each of the paper's findings holds."""
+    (its samples' unknowns and costs) and the share of it in which each of the paper's findings holds, with that
+    share in each chain and the standard error their spread gives."""
     best = result["best"]
     values = problem.values(best["x"])
     targets = paper_targets()
@@ -713,8 +714,15 @@ def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict
                     cost_quantiles[f"{o} {c}"] = [float(np.quantile(v, q)) for q in (0.05, 0.5, 0.95)]
         out["posterior"] = {k: post[k] for k in ("method", "proposals", "kept", "outside_box", "accepted",
                                                  "acceptance", "distinct")}
+        # the kept states are round by round, chain after chain: each chain's share, and from their spread the
+        # share's standard error (the chains are the independent replicates; states within one are correlated)
+        per_chain = {c: np.array(h, dtype=float).reshape(-1, post["chains"]).mean(axis=0)
+                     for c, h in shares.items()}
         out["posterior"].update(parameters_5_50_95=quantiles, costs_5_50_95=cost_quantiles,
                                 findings={c: sum(h) / len(h) for c, h in shares.items()},
+                                findings_se={c: float(m.std(ddof=1) / math.sqrt(len(m)))
+                                             for c, m in per_chain.items()},
+                                findings_by_chain={c: m.round(3).tolist() for c, m in per_chain.items()},
                                 samples=[problem.values(r["x"]) for r in chain])
     return out
 
