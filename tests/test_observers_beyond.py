@@ -7,8 +7,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are
 
-from adrc_mj.core.observers import (BEYOND, OBSERVERS, ObserverParams, Unstable, error_model, lti_observer, make_observer,
-                                    parse_name, register_observer, unregister_observer)
+from adrc_mj.core.observers import (BEYOND, OBSERVERS, ObserverParams, Unstable, error_model, lti_observer,
+                                    make_observer, parse_name, register_observer, unregister_observer)
 
 W_R = 15.0
 
