@@ -15,7 +15,8 @@ ROOT = Path(adrc_mj.__file__).parent  # the package as imported: the source tree
 REPO = Path(__file__).resolve().parent.parent  # the clone: its docs, its pyproject, its source tree
 # each module's layer, by its dotted name's prefix (the longest prefix wins)
 LAYERS = {"adrc_mj.core": 0, "adrc_mj.study": 1, "adrc_mj.mount": 1, "adrc_mj.scenarios": 2, "adrc_mj.simulation": 2,
-          "adrc_mj.tuning": 2, "adrc_mj.frequency": 2, "adrc_mj.tables": 2, "adrc_mj.front": 3, "adrc_mj.envs": 3,
+          "adrc_mj.tuning": 2, "adrc_mj.frequency": 2, "adrc_mj.tables": 2, "adrc_mj.compare": 2, "adrc_mj.front": 3,
+          "adrc_mj.envs": 3,
           "adrc_mj": 4}
 
 
