@@ -201,10 +201,13 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     opt = data["optimiser"]
     assert opt["search"]["converged"]
     post = data["posterior"]
-    # a chain that moved: at least 4 distinct states per chain (114 of 256 kept under mode-75; the issue's "a few
-    # hundred" needs longer chains than the time allows, docs/mount.md), at an acceptance a random walk keeps
-    assert post["distinct"] >= 64 and 0.1 < post["acceptance"] < 0.6 and len(post["samples"]) == post["kept"]
+    # a few hundred distinct states (269 of 640 kept under mode-75), at an acceptance a random walk keeps
+    assert post["distinct"] >= 200 and 0.1 < post["acceptance"] < 0.6 and len(post["samples"]) == post["kept"]
     assert post["distinct"] <= post["accepted"] + 16 and post["outside_box"] < post["proposals"]
+    for claim, share in post["findings"].items():  # each chain's share: their mean is the share, their spread its se
+        by_chain = np.array(post["findings_by_chain"][claim])
+        assert len(by_chain) == 16 and by_chain.mean() == pytest.approx(share, abs=1e-3)
+        assert post["findings_se"][claim] == pytest.approx(by_chain.std(ddof=1) / 4, abs=1e-3)
     assert len(data["laplace"]["singular_values"]) == len(data["free"]) and data["sigma_hat"] > 0
 
 
