@@ -32,7 +32,7 @@ def target(setting: str) -> float:
     """The J_e every observer is tuned to: the paper's 0.01 (rad s) on the linear plant, the paper's J_e of ESO
     n = 3 on the mount (2.6e-6 rad; the paper's ESOs all sit within 1 % of it)."""
     _check_setting(setting)
-    return paper_row(3, "eso3")["J_e"] if setting == "mount" else TARGET_JE
+    return paper_row(3, "eso3")["J_e_1e-6"] * 1e-6 if setting == "mount" else TARGET_JE
 
 
 def _check_setting(setting: str) -> None:

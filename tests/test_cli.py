@@ -224,3 +224,10 @@ def test_the_bench_section_holds_what_compare_wrote(tmp_path):
         assert f"<td>{r['observer']}</td><td>{r['omega_o']:.4g}</td>" in html_
     with pytest.raises(ValueError, match="no compare-SETTING.json"):
         _bench(tmp_path / "nothing")
+
+
+def test_each_settings_target_is_the_papers_je():
+    from adrc_mj.compare import target
+    assert target("sim-clean") == target("sim-noisy") == 0.01 and target("mount") == pytest.approx(2.6e-6)
+    with pytest.raises(ValueError, match="setting 'table3'"):
+        target("table3")
