@@ -23,9 +23,11 @@ __all__ = ["SETTINGS", "BRACKETS", "target", "compare_row", "compare"]
 SETTINGS = ("sim-clean", "sim-noisy", "mount")
 #: where each setting's omega_o is searched (rad/s): the paper's values lie inside, AM RESO's unstable band on the
 #: mount (about 100-380 rad/s at omega_r = 46.9) is scanned through
-BRACKETS = {"sim-clean": (1.0, 1e4), "sim-noisy": (1.0, 1e4), "mount": (20.0, 2000.0)}
+BRACKETS = {"sim-clean": (1.0, 1e4), "sim-noisy": (1.0, 1e4), "mount": (5.0, 2000.0)}
+#: a crossing this close (relative) above an unstable omega_o is reported as at the stability edge
+EDGE = 0.02
 #: the scan's points per bracket before Brent's method: the mount's replays cost a second each
-POINTS = {"sim-clean": 25, "sim-noisy": 25, "mount": 13}
+POINTS = {"sim-clean": 25, "sim-noisy": 25, "mount": 17}
 
 
 def target(setting: str) -> float:
@@ -61,12 +63,18 @@ def compare_row(setting: str, observer: str, overrides: dict | None = None, prog
         costs = expected_costs(setting, observer, omega, overrides, std=False)
     else:
         costs = simulate(setting, observer, omega, overrides, trace=False).summary()
+    try:  # a crossing within EDGE of an unstable omega_o is the stability edge's, said as such
+        simulate(setting, observer, omega * (1.0 - EDGE), overrides, trace=False)
+        edge = False
+    except (Unstable, FloatingPointError):
+        edge = True
     try:
         noise = h2_held(loop_lti(setting, observer, omega, overrides), "tau", "w")
     except Unstable:  # the rigid-axis model of the mount can lack a loop the full mount has
         noise = float("nan")
     keep = ("J_e", "J_u", "J_f", "saturated")
-    return {**row, "status": "ok", "omega_o": omega, **{k: costs[k] for k in keep if k in costs},
+    status = f"ok, within {100 * EDGE:g} % of its stability edge" if edge else "ok"
+    return {**row, "status": status, "omega_o": omega, **{k: costs[k] for k in keep if k in costs},
             "noise_gain": noise}
 
 

@@ -14,6 +14,10 @@ from adrc_mj.core.validation import check_number
 from adrc_mj.simulation import simulate
 
 
+#: how close to the target the cost at a found crossing must be (relative): the mount's costs jitter with omega_o
+TUNE_TOLERANCE = 0.02
+
+
 def evaluator(observer: str, scenario, overrides: dict | None, seeds, expected: bool, progress=None):
     """``omega_o -> costs``: means over ``seeds`` (common random numbers across calls), or with ``expected`` the
     closed-form expectations over all noise realisations; every cost ``inf`` where the observer or loop is
@@ -78,8 +82,10 @@ def tune(observer: str, scenario="sim-clean", target: float = 0.01, overrides: d
     w = float(np.exp(brentq(excess, grid[k - 1], grid[k], xtol=1e-6)))
     # Brent's method converges on a sign change; where the cost jumps from an unstable (inf) omega_o to below the
     # target without passing it (the stability edge of an observer that is good from its first stable omega_o),
-    # that is the edge, not an omega_o that gives the target
-    if not abs(costs(w)[cost] - target) <= 1e-3 * target:
+    # that is the edge, not an omega_o that gives the target. A cost that jitters with omega_o (the mount's
+    # chaotic AM RESO cell moves by a few % for a 1e-4 change) has no crossing sharper than its jitter: within
+    # TUNE_TOLERANCE of the target is a crossing
+    if not abs(costs(w)[cost] - target) <= TUNE_TOLERANCE * target:
         raise ValueError(f"{cost} of {observer} in {scenario} jumps past {target:g} where the loop turns stable "
                          f"(near omega_o={w:.4g}, {cost} = {costs(w)[cost]:.4g} there): no omega_o in [{lo:g}, "
                          f"{hi:g}] gives {target:g}")

@@ -62,6 +62,8 @@ FIGURES = [
     ("adrc-mj sweep --scenario sim-noisy --omega-o 10:3000:30:log --seeds 5 --out tradeoff-sim-noisy.jsonl "
      "--no-progress && adrc-mj plot-sweep tradeoff-sim-noisy.jsonl --out docs", ["docs/tradeoff-sim-noisy.png"],
      {"slow"}),
+    ("adrc-mj compare --setting sim-noisy --out cmp --json > /dev/null && cp cmp/compare-sim-noisy.png docs/",
+     ["docs/compare-sim-noisy.png"], {"slow"}),
     ("python -c \"from adrc_mj.front.video import render_still; render_still('docs/mount_frame.png', t=1.267, "
      "camera='both', size=(1280, 720), quality='high')\"", ["docs/mount_frame.png"], {"slow"}),
 ]

@@ -37,7 +37,7 @@ def observer_style(name: str) -> dict:
 
 
 def _label(r) -> str:
-    return f"{r.observer} (omega_o={r.omega_o:g})"
+    return f"{r.observer} (omega_o={r.omega_o:.4g})"
 
 
 def _legend(fig, ax):
@@ -48,7 +48,7 @@ def _legend(fig, ax):
     entries = sorted(zip(handles, labels), key=lambda e: (hues.index(to_hex(e[0].get_color())),
                                                           e[0].get_linestyle() != "-"))
     if entries:  # none where every mount run diverged
-        fig.legend(*zip(*entries), loc="outside lower center", ncol=min(len(hues), 6), fontsize=8, frameon=False)
+        fig.legend(*zip(*entries), loc="outside lower center", ncol=min(len(hues), 5), fontsize=8, frameon=False)
 
 
 def _finish(fig, path):
@@ -138,9 +138,9 @@ def compare_figure(rows, path, overrides: dict | None = None) -> str:
     or the mount's Figure 4; the observers no omega_o could tune are named in the title."""
     from adrc_mj.simulation import simulate
     setting = rows[0]["setting"] if rows else ""
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"].startswith("ok")]
     results = [simulate(setting, r["observer"], r["omega_o"], overrides) for r in ok]
-    missing = [r["observer"] for r in rows if r["status"] != "ok"]
+    missing = [r["observer"] for r in rows if not r["status"].startswith("ok")]
     title = (f"{setting}: every observer tuned to J_e = {rows[0]['target_J_e']:g}" if rows else "no rows") + \
         (f"; not tuned (no omega_o reaches it): {', '.join(missing)}" if missing else "")
     if setting == "mount":
