@@ -231,3 +231,13 @@ def test_each_settings_target_is_the_papers_je():
     assert target("sim-clean") == target("sim-noisy") == 0.01 and target("mount") == pytest.approx(2.6e-6)
     with pytest.raises(ValueError, match="setting 'table3'"):
         target("table3")
+
+
+def test_a_crossing_next_to_an_unstable_band_is_flagged(monkeypatch):
+    # AM RESO's observer is unstable for omega_o / omega_r in (2.14, 8.05): 120.8 rad/s at omega_r = 15
+    import adrc_mj.tuning
+    from adrc_mj.compare import compare_row
+    monkeypatch.setattr(adrc_mj.tuning, "tune", lambda *a, **k: 122.0)
+    assert compare_row("sim-clean", "am-reso")["status"] == "ok, within 2 % of its stability edge"
+    monkeypatch.setattr(adrc_mj.tuning, "tune", lambda *a, **k: 129.6)
+    assert compare_row("sim-clean", "am-reso")["status"] == "ok"
