@@ -138,6 +138,8 @@ def test_cascade_parameters_are_checked_and_refused_where_they_do_not_apply():
         make_observer("ceso5", 2e7)  # 8 x 2e7 is past the highest bandwidth
     with pytest.raises(ValueError, match="not a cascade"):
         make_observer("eso3", 10.0, alpha=2.0)
+    with pytest.raises(ValueError, match="not a cascade"):
+        make_observer("kfeso3", 10.0, filtered=False)
     with pytest.raises(ValueError, match="kappa"):
         make_observer("ceso3", 10.0, kappa=[[0.8, 0.48], [0.8, 0.16]])
     with pytest.raises(ValueError, match="ceso_alpha"):

@@ -408,8 +408,9 @@ def make_observer(name: str, omega_o: float, omega_r: float | None = None, kappa
         return obs
     if kappa is not None and not spec.am:
         raise ValueError(f"kappa is an Astolfi/Marconi parameter; {name} is not an AM observer")
-    if not cascade and (alpha is not None or omega_r2 is not None):
-        raise ValueError(f"alpha and omega_r2 are a cascade's parameters; {name} is not a cascade (ceso<p>, creso)")
+    if not cascade and (alpha is not None or omega_r2 is not None or not filtered):
+        raise ValueError(f"alpha, omega_r2 and filtered are a cascade's parameters; {name} is not a cascade "
+                         f"(ceso<p>, creso)")
     if spec.resonant:
         if omega_r is None:
             raise ValueError(f"{name} needs a resonant frequency omega_r > 0; got omega_r=None")
