@@ -197,6 +197,10 @@ def test_compare_tunes_each_observer_to_the_papers_je_and_saves_each_row(capsys,
     again = run_json(capsys, "compare", "--setting", "sim-clean", "--observer", "eso3,ceso2,creso",
                      "--out", str(tmp_path))
     assert again == marked + rows[2:]
+    # a run of fewer observers keeps the others' rows in the file
+    assert main(["compare", "--setting", "sim-clean", "--observer", "ceso2", "--out", str(tmp_path)]) == 0
+    kept = json.loads((tmp_path / "compare-sim-clean.json").read_text())
+    assert sorted(r["observer"] for r in kept) == ["ceso2", "creso", "eso3"]
     (tmp_path / "compare-sim-clean.json").write_text("{}")
     assert main(["compare", "--setting", "sim-clean", "--out", str(tmp_path)]) == 2
     assert "no compare file" in capsys.readouterr().err

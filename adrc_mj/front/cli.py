@@ -176,8 +176,12 @@ def cmd_compare(args):
                       f"encoder noise, N m/rad)\n\n| observer | omega_o | J_e | J_u | J_f | noise gain | status |"
                       f"\n|---|---|---|---|---|---|---|", flush=True)
             done[setting].append(row)
-            with atomic_path(out / f"compare-{setting}.json") as part:  # a crash loses at most this row's search
-                part.write_text(json.dumps(done[setting], indent=1))
+            # a crash loses at most this row's search; an earlier run's other rows (observers, overrides) stay
+            mine = {(r["observer"], json.dumps(r.get("overrides") or {}, sort_keys=True)) for r in done[setting]}
+            others = [r for r in known if r.get("setting") == setting and
+                      (r.get("observer"), json.dumps(r.get("overrides") or {}, sort_keys=True)) not in mine]
+            with atomic_path(out / f"compare-{setting}.json") as part:
+                part.write_text(json.dumps(done[setting] + others, indent=1))
             if not args.json:
                 print("| " + " | ".join([row["observer"]] + [
                     f"{row[k]:.4g}" if isinstance(row.get(k), float) else "-"
