@@ -107,7 +107,12 @@ def parallel_backend(backend: str, address: str | None = None, n_jobs: int | Non
             from dask.distributed import Client, LocalCluster
         except ImportError:
             raise ValueError("backend 'dask' needs dask.distributed: pip install 'adrc-mj[dask]'") from None
+        loggers = [logging.getLogger(name) for name in ("distributed", "asyncio", "tornado")]
+        levels = [lg.level for lg in loggers]
         with contextlib.ExitStack() as stack:
+            # after an interrupt, until the cluster is down: Ctrl-C or SIGTERM reached the workers too, and the
+            # teardown logs its closed connections (tracebacks of a comm read) for what the user asked for
+            stack.callback(lambda: [lg.setLevel(level) for lg, level in zip(loggers, levels)])
             if address:
                 client = stack.enter_context(dask_client(address))
             else:
@@ -118,7 +123,12 @@ def parallel_backend(backend: str, address: str | None = None, n_jobs: int | Non
                                                                silence_logs=logging.ERROR))
                 client = stack.enter_context(Client(cluster))
             with joblib.parallel_config(backend="dask", n_jobs=-1, wait_for_workers_timeout=30, client=client):
-                yield
+                try:
+                    yield
+                except BaseException:
+                    for lg in loggers:
+                        lg.setLevel(logging.CRITICAL)
+                    raise
     else:
         try:
             import ray
