@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,9 +169,12 @@ def track_astropy(ra: float, dec: float, lat: float, lon: float, start, seconds:
 
 
 def track(ra: float, dec: float, lat: float, lon: float, start, seconds: float, dt: float = 1e-3,
-          height: float = 0.0, note=print) -> Track:
+          height: float = 0.0, note=None) -> Track:
     """:func:`track_astropy` where astropy is installed, else :func:`track_closed_form` with one line to ``note``
-    saying so."""
+    (default: standard error) saying so."""
+    if note is None:
+        def note(line):
+            print(line, file=sys.stderr)
     try:
         import astropy  # noqa: F401
     except ImportError:
