@@ -108,15 +108,11 @@ def _mount_rows(req: Request):
     """AM RESO at 450 is replayed at each of the disturbance's phases the identification averages over
     (:data:`adrc_mj.mount.identify.PHASES`; unless the overrides set the phase): its loop is chaotic, its J_e
     moving by up to 5 % with the phase, and its cell is their mean ± std."""
-    from adrc_mj.mount.identify import PHASES
+    from adrc_mj.mount.identify import cell_overrides
     from adrc_mj.mount.replay import replay_many
 
-    def overrides(obs):
-        if obs != "am-reso" or "mount.disturbance.phase" in req.overrides:
-            return [req.overrides]
-        return [{**req.overrides, "mount.disturbance.phase": p} for p in PHASES]
     plan = {obs: [{"observer": obs, "omega_o": paper_row(3, obs)["omega_o"], "seed": s, "overrides": ov}
-                  for s in req.seeds for ov in overrides(obs)] for obs in OBSERVERS}
+                  for s in req.seeds for ov in cell_overrides(obs, req.overrides)] for obs in OBSERVERS}
     results = iter(replay_many([r for runs in plan.values() for r in runs], scenario=req.scenario))
     for obs, runs in plan.items():
         mine = [next(results) for _ in runs]

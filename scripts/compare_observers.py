@@ -15,7 +15,7 @@ import numpy as np
 import adrc_mj  # noqa: F401  (registers adrc_mj/TelescopeMount-v0)
 from adrc_mj import OBSERVERS, ADRCPolicy
 from adrc_mj.core.paper import paper_row
-from adrc_mj.mount.identify import PHASES
+from adrc_mj.mount.identify import cell_overrides
 
 KEYS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
 
@@ -38,11 +38,9 @@ def main():
     rows = []
     for obs_name in OBSERVERS:
         paper = paper_row(3, obs_name)
-        phases = (PHASES if obs_name == "am-reso" and "mount.disturbance.phase" not in overrides else (None,))
         row, infos = {"observer": obs_name, "omega_o": paper["omega_o"], "paper": paper}, []
-        for phase in phases:
-            env = gym.make("adrc_mj/TelescopeMount-v0", overrides={
-                **overrides, **({"mount.disturbance.phase": phase} if phase is not None else {})})
+        for cell in cell_overrides(obs_name, overrides):
+            env = gym.make("adrc_mj/TelescopeMount-v0", overrides=cell)
             info, diverged = episode(env, ADRCPolicy.for_env(env, obs_name, paper["omega_o"]), args.seed)
             env.close()
             if diverged:

@@ -17,7 +17,7 @@ import numpy as np
 
 from adrc_mj import OBSERVERS, replay_many
 from adrc_mj.core.paper import paper_omega
-from adrc_mj.mount.identify import PHASES
+from adrc_mj.mount.identify import PHASES, cell_overrides
 from adrc_mj.mount.params import MountParams
 
 TOLERANCE = 0.01
@@ -30,8 +30,8 @@ def cells(scenario: str, steps: list[int], seeds: list[int]) -> tuple[dict, dict
         start = time.perf_counter()
         runs = [{"observer": o, "omega_o": paper_omega(o, "mount"), "seed": s, "overrides": {"mount.substeps": n}}
                 for o in OBSERVERS if o != "am-reso" for s in seeds]
-        runs += [{"observer": "am-reso", "omega_o": paper_omega("am-reso", "mount"),
-                  "overrides": {"mount.substeps": n, "mount.disturbance.phase": p}} for p in PHASES]
+        runs += [{"observer": "am-reso", "omega_o": paper_omega("am-reso", "mount"), "overrides": ov}
+                 for ov in cell_overrides("am-reso", {"mount.substeps": n})]
         for res in replay_many(runs, scenario=scenario):
             for cost in ("J_e", "J_u"):
                 value = res.costs[cost] if res.costs else None

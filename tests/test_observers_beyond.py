@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.linalg import expm, solve_continuous_are
+from scipy.linalg import solve_continuous_are
 
 from adrc_mj.core.observers import (BEYOND, OBSERVERS, ObserverParams, Unstable, error_model, lti_observer,
                                     make_observer, parse_name, register_observer, unregister_observer)
+from test_observers import _estimation_error  # the true model and the observer, exactly
 
 W_R = 15.0
 
@@ -63,17 +64,6 @@ def test_the_cascade_is_block_triangular_with_its_stages_poles(p):
         block = obs.F[3 * j:3 * j + 3, 3 * j:3 * j + 3]
         assert np.allclose(np.poly(block), np.poly(np.full(3, -w * alpha**j)), rtol=1e-9)
     assert np.allclose(np.sort(obs.poles.real), np.sort(np.repeat(-w * alpha ** np.arange(p), 3)), rtol=1e-3)
-
-
-def _estimation_error(obs, z0, A_true, t):
-    """The true model z' = A_true z (u = 0) and the observer on y = z_1, exactly; [e, e', f] estimation error."""
-    n, m = A_true.shape[0], obs.size
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A_true
-    M[n:, :n] = np.outer(obs.G[:, 0], np.eye(n)[0])
-    M[n:, n:] = obs.F
-    X = expm(M * t) @ np.r_[z0, np.zeros(m)]
-    return obs.C @ X[n:] - X[[0, 1, 2]]
 
 
 @pytest.mark.parametrize("name", ["ceso2", "ceso5", "kfeso3", "kfeso5"])

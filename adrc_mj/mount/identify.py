@@ -227,15 +227,19 @@ def findings(costs: dict) -> dict:
     return out
 
 
+def cell_overrides(observer: str, overrides: dict) -> list[dict]:
+    """The overrides of each replay of a Table 3 cell: AM RESO's loop is chaotic, so its cell is replayed once per
+    phase of the disturbance in :data:`PHASES` (unless ``overrides`` set the phase), every other cell once."""
+    if observer != "am-reso" or "mount.disturbance.phase" in overrides:
+        return [dict(overrides)]
+    return [{**overrides, "mount.disturbance.phase": p} for p in PHASES]
+
+
 def cell_runs(scn: MountScenario, observers, targets: dict, T: float, traces: bool) -> list[dict]:
-    """Table 3's replays of ``observers`` on ``scn``, each at its omega_o over ``T``: AM RESO once per phase of
-    the disturbance in :data:`PHASES` (with its traces if ``traces``), the others once."""
-    runs = []
-    for o in observers:
-        overrides = [{"T": T, "mount.disturbance.phase": p} for p in PHASES] if o == "am-reso" else [{"T": T}]
-        runs += [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": scn, "overrides": ov,
-                  "record": traces and o == "am-reso"} for ov in overrides]
-    return runs
+    """Table 3's replays of ``observers`` on ``scn``, each at its omega_o over ``T`` (:func:`cell_overrides`),
+    AM RESO's with its traces if ``traces``."""
+    return [{"observer": o, "omega_o": targets[o]["omega_o"], "scenario": scn, "overrides": ov,
+             "record": traces and o == "am-reso"} for o in observers for ov in cell_overrides(o, {"T": T})]
 
 
 def cell_costs(observers, results) -> dict:
