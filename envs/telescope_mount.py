@@ -89,7 +89,8 @@ class TelescopeMountEnv(MujocoEnv):
     torque]`` (the elevation's reference: the hold's angle, or the sky track's zenith distance), so that each axis's
     block is what one :class:`adrc_mj.ADRCPolicy` reads (:class:`adrc_mj.mount.policy.BothAxesPolicy`).
 
-    **Reward**: minus the true tracking error in arcsec at the end of the step, ``-|q_d - q| * 206265``.
+    **Reward**: minus the true tracking error in arcsec at the end of the step, ``-|q_d - q| * 206265``; on the
+    sky, where the astronomer sees it, minus the on-sky error ``sqrt((dAz cos El)^2 + dEl^2) * 206265``.
 
     **Episode end**: truncated when ``t`` reaches the scenario's ``T``; terminated if ``|e|`` exceeds the
     divergence limit (10x the reference amplitude), with ``info["diverged"] = True``, or if MuJoCo warned and reset
@@ -248,5 +249,6 @@ class TelescopeMountEnv(MujocoEnv):
             self.render()
         info = self._info()
         S = eng.S[0]
-        return (self._get_obs(), -abs(info["e"]) * ARCSEC, int(S[E.S_STATUS]) != E.OK,
+        error = eng.sky_error()[0] if self.scenario.both_axes else abs(info["e"])
+        return (self._get_obs(), -error * ARCSEC, int(S[E.S_STATUS]) != E.OK,
                 bool(S[E.S_K] >= self.episode_steps), info)

@@ -32,10 +32,11 @@ def _commands(actions, limit, limit_el, cmd, cmd_el):
 
 
 @jit
-def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags, done):
+def _returns(S, Ts, steps, stepping, cols, sky, values, obs, reward, flags, done):
     """A step's returns off the engine's state, in one pass (numpy's dozen small operations cost a tenth of the
     physics of 64 envs): the info values (``engine.READOUT``), the observation, the reward and the flags
-    (terminated, truncated, diverged). The copies that did not step (autoreset) get reward 0 and no flags. Marks
+    (terminated, truncated, diverged); on the ``sky`` the reward is the on-sky error's. The copies that did not step
+    (autoreset) get reward 0 and no flags. Marks
     the copies whose episode ended in ``done``, and returns how many did."""
     engine._readout(S, Ts, values)
     ended_total = 0
@@ -43,7 +44,9 @@ def _returns(S, Ts, steps, stepping, cols, values, obs, reward, flags, done):
         for j in range(cols.shape[0]):
             obs[i, j] = S[i, cols[j]]
         ended = stepping[i] and S[i, E.S_STATUS] != E.OK
-        reward[i] = abs(values[1, i]) * -ARCSEC if stepping[i] else 0.0
+        error = (math.sqrt(engine.sky_error2(S[i, E.S_E], S[i, E.S_E_EL], S[i, E.S_QD_EL] - S[i, E.S_E_EL])) if sky
+                 else abs(values[1, i]))
+        reward[i] = error * -ARCSEC if stepping[i] else 0.0
         flags[0, i], flags[1, i] = ended, stepping[i] and not ended and S[i, E.S_K] >= steps
         flags[2, i] = S[i, E.S_STATUS] == E.DIVERGED
         done[i] = flags[0, i] or flags[1, i]
@@ -137,8 +140,8 @@ class TelescopeMountVectorEnv(VectorEnv):
         n = self.num_envs
         values, obs, reward = np.empty((len(E.READOUT), n)), np.empty((n, len(self._cols))), np.empty(n)
         flags = np.empty((3, n), dtype=np.bool_)
-        self._any_done = _returns(eng.S, eng.Ts, self._steps, stepping, self._cols, values, obs, reward, flags,
-                                  self._done) > 0
+        self._any_done = _returns(eng.S, eng.Ts, self._steps, stepping, self._cols, self._sky, values, obs, reward,
+                                  flags, self._done) > 0
         terminated, truncated, diverged = flags
         info = dict.fromkeys(self._masks, stepping)
         info.update(zip(E.READOUT, values))

@@ -168,6 +168,35 @@ def test_the_sky_vector_env_under_the_two_axis_policy_is_replay_many(j_hat):
         assert info["sky_rms_arcsec"][0] == r.costs["sky_rms_arcsec"] and info["_sky_peak_arcsec"][0]
 
 
+def test_on_the_sky_the_reward_is_the_on_sky_error_of_the_single_and_the_vector_env():
+    # minus the on-sky error at each step: its RMS over the window is info's sky_rms_arcsec, and the elevation's
+    # error counts (the reward is not the azimuth's alone); the vector env's copy returns the same rewards
+    import gymnasium as gym
+
+    from adrc_mj import BothAxesPolicy
+
+    kw = {"scenario": "sky", "both_axes": True, "T": 1.0, "t_from": 0.2, "reference__source": "closed-form",
+          "reference__case": "zenith-band", "mount__encoder__noise_std": 5e-8}
+    env = gym.make("adrc_mj/TelescopeMount-v0", **kw)
+    vec = gym.make_vec("adrc_mj/TelescopeMount-v0", num_envs=1, vectorization_mode="vector_entry_point", **kw)
+    policy = BothAxesPolicy.for_env(env, "eso3", 140.0, "eso3", 140.0)
+    vpolicy = BothAxesPolicy.for_env(vec, "eso3", 140.0, "eso3", 140.0)
+    obs, _ = env.reset(seed=3)
+    vobs, _ = vec.reset(seed=3)
+    rewards, off_sky, window = [], [], []
+    for _ in range(1000):
+        obs, reward, *_, info = env.step(policy(obs))
+        vobs, vreward, *_ = vec.step(vpolicy(vobs))
+        assert vreward[0] == reward and reward <= 0.0
+        rewards.append(reward)
+        off_sky.append(abs(info["e"]) * ARCSEC)
+        window.append(info["t"] > 0.2 + 1e-9)
+    r = np.array(rewards)[window]
+    assert np.sqrt(np.mean(r ** 2)) == pytest.approx(info["sky_rms_arcsec"], rel=1e-9)
+    assert -r.min() == pytest.approx(info["sky_peak_arcsec"], rel=1e-9)
+    assert not np.allclose(-np.array(rewards), off_sky, rtol=0.1)
+
+
 @pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")
 def test_the_sky_needs_both_axes_and_passes_check_env():
     import gymnasium as gym

@@ -67,6 +67,13 @@ _lugre_model = jit(lugre_update)
 
 
 @jit
+def sky_error2(e, e_el, q_el):
+    """The squared on-sky error of azimuth error ``e`` and elevation error ``e_el`` at zenith distance ``q_el``
+    (rad^2): ``(dAz cos El)^2 + dEl^2``, and cos(elevation) = sin(zenith distance)."""
+    return (e * np.sin(q_el)) ** 2 + e_el * e_el
+
+
+@jit
 def _quantise(q, quantum):
     return math.floor(q / quantum + 0.5) * quantum
 
@@ -209,7 +216,7 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
         if P[i, P_BOTH] != 0.0:  # the two-axis costs: nothing more per period for the paper's one-axis runs
             S[i, S_SUM_E_EL] += abs(e_el)
             S[i, S_SUM_U_EL] += tau_el * tau_el
-            sky = (e * math.sin(q_el)) ** 2 + e_el * e_el  # on the sky: cos(elevation) = sin(zenith distance)
+            sky = sky_error2(e, e_el, q_el)
             S[i, S_SUM_SKY2] += sky
             S[i, S_PEAK_SKY] = max(S[i, S_PEAK_SKY], math.sqrt(sky))
     if u != cmd:
@@ -826,6 +833,11 @@ class MountEngine:
                 "saturated_el": S[:, S_N_SAT_EL] / np.maximum(S[:, S_K], 1.0),
                 "sky_rms_arcsec": np.sqrt(S[:, S_SUM_SKY2] / count) * ARCSEC,
                 "sky_peak_arcsec": S[:, S_PEAK_SKY] * ARCSEC}
+
+    def sky_error(self) -> np.ndarray:
+        """Every simulation's on-sky error at the end of the last period (rad), of the motors' true errors."""
+        S = self.S
+        return np.sqrt(sky_error2(S[:, S_E], S[:, S_E_EL], S[:, S_QD_EL] - S[:, S_E_EL]))
 
     def observation(self, both_axes: bool = False) -> np.ndarray:
         """``[encoder reading, q_d, q_d', q_d'', last applied torque]`` per simulation (and, with ``both_axes``,

@@ -106,7 +106,7 @@ PARAMETERS = {
     "omega_c": Parameter(
         1.0, 100.0, 10.9, 0.55, True, "rad/s",
         "the experiment's PD bandwidth (kp = omega_c^2, kd = 2 zeta_c omega_c; unpublished): main-drive position "
-        "loops of telescopes close at 1-3 Hz, the prior's one-sigma range"),
+        "loops of telescopes close at about 1-3 Hz (Zago, ESO), the prior's one-sigma range"),
     "zeta_c": Parameter(
         0.3, 3.0, 1.0, 0.5, True, "",
         "the PD's damping ratio: critical damping, a factor of 1.6 either way"),
