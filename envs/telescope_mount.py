@@ -74,8 +74,8 @@ class TelescopeMountEnv(MujocoEnv):
     One step is one control period (``mount.Ts``, 1 ms by default): the commanded torque is held while the physics
     substeps run with LuGre friction injected through ``qfrc_applied``, the 46.9 rad/s disturbance, the optional
     current-loop lag and the torque limit; then the encoder is read. The physics, sensors and costs are
-    :class:`adrc_mj.mount.engine.MountEngine`'s, the engine of the experiment replay (``adrc-mj table 3``), on this env's
-    own ``MjData``.
+    :class:`adrc_mj.mount.engine.MountEngine`'s, the engine of the experiment replay (``adrc-mj table 3``), on this
+    env's own ``MjData``.
 
     **Action** ``Box(-1, 1, (1,))``: the azimuth torque command as a fraction of ``torque_limit`` (commands beyond
     are saturated by the actuator, and the applied torque is observed). With ``both_axes=True`` a second entry

@@ -236,8 +236,8 @@ def main(argv=None) -> int:
                 missing = [o for o in outputs if not (ROOT / o).is_file()]
                 if rc != 0 or missing:
                     failed.append(label)
-                    print(f"make_docs: error: {label} exited {rc}{', wrote no ' + ', '.join(missing) if missing else ''}"
-                          f":\n{err[-2000:]}", file=sys.stderr)
+                    wrote = ", wrote no " + ", ".join(missing) if missing else ""
+                    print(f"make_docs: error: {label} exited {rc}{wrote}:\n{err[-2000:]}", file=sys.stderr)
     print(f"{time.perf_counter() - t_all:7.1f} s  in all", flush=True)
     if args.check and stale:
         for block, old, new in stale:

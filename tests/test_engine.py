@@ -18,7 +18,8 @@ ENV_ID = "adrc_mj/TelescopeMount-v0"
 SHORT = {"T": 5.4, "mount.encoder.noise_std": 5e-8}  # noise on: the seeds matter
 RUNS = [{"observer": "eso3", "omega_o": 140.0, "seed": 1, "overrides": SHORT},
         {"observer": "am-reso", "omega_o": 600.0, "seed": 2, "overrides": SHORT},  # 8 states beside 3: padding
-        {"observer": "reso", "omega_o": 80.0, "seed": 1, "overrides": {**SHORT, "controller.friction_model.level": 1.1}},
+        {"observer": "reso", "omega_o": 80.0, "seed": 1,
+         "overrides": {**SHORT, "controller.friction_model.level": 1.1}},
         {"observer": "am-eso5", "omega_o": 450.0, "seed": 3,
          "overrides": {**SHORT, "mount.disturbance.amplitude": 0.5, "mount.tau_i": 3e-4}},
         {"observer": "am-reso", "omega_o": 200.0, "seed": 0, "overrides": SHORT}]  # an unstable observer

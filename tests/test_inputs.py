@@ -114,7 +114,8 @@ def test_scenario_and_override_types():
         get_scenario("sim-clean", {"T": True})
     with pytest.raises(ValueError, match="override mount.torque_limit='x': expected a number"):
         get_scenario("mount", {"mount.torque_limit": "x"})
-    assert get_scenario("mount", {"controller.friction_model.enabled": "off"}).controller.friction_model.enabled is False
+    off = get_scenario("mount", {"controller.friction_model.enabled": "off"})
+    assert off.controller.friction_model.enabled is False
 
 
 def test_grid_checks_every_axis_type():

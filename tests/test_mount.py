@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from adrc_mj.core.friction import LuGreParams
-from adrc_mj.mount.params import ELEVATION_FRICTION, ENCODER_QUANTUM, DisturbanceParams, ElevationHold, EncoderParams, TAU_I_MAX, Friction, MountParams, model_path
+from adrc_mj.mount.params import (ELEVATION_FRICTION, ENCODER_QUANTUM, TAU_I_MAX, DisturbanceParams, ElevationHold,
+                                  EncoderParams, Friction, MountParams, model_path)
 from adrc_mj.mount.plant import Mount
 
 QUIET = MountParams(friction_az=Friction(enabled=False), friction_el=Friction(enabled=False),
@@ -163,7 +164,8 @@ def test_steps_without_mujoco_warnings():
 
 # ----------------------------------------------------------------------------- parameters and errors
 @pytest.mark.parametrize("params, word", [
-    (dict(Ts=0.0), "Ts=0.0 is not allowed: .* >= 1e-05"), (dict(Ts=-1e-3), "Ts=-0.001"), (dict(Ts=float("nan")), "Ts=nan"),
+    (dict(Ts=0.0), "Ts=0.0 is not allowed: .* >= 1e-05"), (dict(Ts=-1e-3), "Ts=-0.001"),
+    (dict(Ts=float("nan")), "Ts=nan"),
     (dict(Ts=2.0), "Ts=2.0 .* <= 1"), (dict(substeps=0), "substeps=0 .* >= 1"), (dict(substeps=1.5), "substeps=1.5"),
     (dict(substeps=10**6), "substeps=1000000 .* <= 1000")])
 def test_bad_control_period_or_physics_step(params, word):
@@ -207,7 +209,8 @@ def test_the_mount_file_alone_also_loads():
 
 @pytest.mark.parametrize("make, word", [
     (lambda: MountParams(tau_i=-1e-4), "tau_i"),
-    (lambda: MountParams(tau_i=1e13), r"tau_i=10000000000000.0 is not allowed: .* <= 0.01"),  # no current loop: a frozen motor
+    # no current loop: a frozen motor
+    (lambda: MountParams(tau_i=1e13), r"tau_i=10000000000000.0 is not allowed: .* <= 0.01"),
     (lambda: MountParams(torque_limit=0.0), "torque_limit"),
     (lambda: DisturbanceParams(amplitude=-0.2), "amplitude"),
     (lambda: DisturbanceParams(omega=float("inf")), "omega"),

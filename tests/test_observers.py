@@ -6,7 +6,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from adrc_mj.core.observers import OBSERVERS, am_kappa, check_am_kappa, error_model, luenberger_gains, make_observer, paper_kappa
+from adrc_mj.core.observers import (OBSERVERS, am_kappa, check_am_kappa, error_model, luenberger_gains, make_observer,
+                                    paper_kappa)
 
 W_R = 15.0
 

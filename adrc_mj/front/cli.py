@@ -676,7 +676,8 @@ def _main(argv):
 
     p = sub.add_parser("identify", help="fit the mount's unknown parameters to the paper's Table 3 and findings")
     p.add_argument("--fit", default=",".join(TABLES[3]["rows"]),
-                   help="observers whose Table 3 rows are fitted (default all six; eso3,eso5,reso holds the AM rows out)")
+                   help="observers whose Table 3 rows are fitted (default all six; eso3,eso5,reso holds the AM "
+                        "rows out)")
     p.add_argument("--free", default=None,
                    help="unknowns to fit, N[,N...] (default: all of adrc_mj.mount.identify.PARAMETERS)")
     p.add_argument("--hypothesis", default="mode-75", choices=["mode-75", "mode-free"],

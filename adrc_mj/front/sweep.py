@@ -3,9 +3,9 @@
 Each linear run is one :func:`evaluate` call, independent of the others, so that part of the grid is an
 embarrassingly parallel map of :func:`run_one`: joblib's ``Parallel`` with ``loky`` processes (``local``) or a
 Dask distributed client (``dask``), or Ray tasks (``ray``), results taken in completion order. Mount runs go to
-the compiled engine in batches of :data:`MOUNT_BATCH` (:func:`mount_rows`), one batch per task. Each row is appended to a
-JSON-lines file and written the moment its run finishes, so a crash or Ctrl-C loses only the runs in flight, and
-running the same sweep again skips every run already in the file. A grid point whose run raises is a row with
+the compiled engine in batches of :data:`MOUNT_BATCH` (:func:`mount_rows`), one batch per task. Each row is appended
+to a JSON-lines file and written the moment its run finishes, so a crash or Ctrl-C loses only the runs in flight,
+and running the same sweep again skips every run already in the file. A grid point whose run raises is a row with
 its status too. The file is locked while a sweep writes it: a second sweep on it is refused (its rows would
 duplicate the first one's). Only the sweep that writes a file repairs a last line cut short; readers skip it.
 """

@@ -324,7 +324,8 @@ class Problem:
     def config(self) -> dict:
         return {"fit": self.fit, "free": self.free, "hypothesis": self.hypothesis, "fixed": self.fixed,
                 "targets": self.targets, "T": self.T, "qualitative": self.qualitative, "prior": self.use_prior,
-                "sigma": SIGMA, "probes": PROBES, "probe_T": PROBE_T, "phases": PHASES, "substeps": ESTIMATED.mount.substeps,
+                "sigma": SIGMA, "probes": PROBES, "probe_T": PROBE_T, "phases": PHASES,
+                "substeps": ESTIMATED.mount.substeps,
                 "bounds": [self.lower.tolist(), self.upper.tolist()]}
 
     # ------------------------------------------------------------------ the log

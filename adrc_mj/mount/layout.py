@@ -24,10 +24,10 @@ import numpy as np
  P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, P_MINV_AZ, P_MINV_EL,
  P_REF_ADDR, P_REF_LEN, P_BOTH, P_LIM_EL, P_JAZ_A, P_JAZ_B, P_JAZ_C, P_JAZ_LIVE, NP) = range(48)
 # Plant state: time, period count, bristles, the motor velocities and the torques on them (but friction) one
-# physics step back (for the friction's midpoint velocity), current loop and the command still held by the delay, encoder readings, the period's torques
-# (means over its substeps), the reference at the end of the period, true error, motor and load azimuth, running
-# costs, status, noise read index; the elevation's reference, true error and costs, and the on-sky error's sum of
-# squares and peak.
+# physics step back (for the friction's midpoint velocity), current loop and the command still held by the delay,
+# encoder readings, the period's torques (means over its substeps), the reference at the end of the period, true
+# error, motor and load azimuth, running costs, status, noise read index; the elevation's reference, true error and
+# costs, and the on-sky error's sum of squares and peak.
 (S_T, S_K, S_Z_AZ, S_Z_EL, S_V_AZ, S_V_EL, S_F_AZ, S_F_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD,
  S_TAU_SAT, S_TAU_APPLIED, S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U,
  S_N_COST, S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I,
