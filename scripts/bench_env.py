@@ -14,7 +14,8 @@ from mujoco import batch as mjbatch
 
 import adrc_mj  # noqa: F401  (registers the env)
 from adrc_mj import ADRCPolicy
-from adrc_mj.mount.mjcf import load_model
+from adrc_mj.mount.mjcf import model_for
+from adrc_mj.mount.params import MountParams
 
 ENV_ID = "adrc_mj/TelescopeMount-v0"
 
@@ -46,7 +47,7 @@ def main():
     n = args.num_envs
     native = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     policy = ADRCPolicy("reso", 80.0, n=n)
-    b = mjbatch.Batch(load_model(), nsim=n)
+    b = mjbatch.Batch(model_for(MountParams(), visual=False), nsim=n)  # the model the vector env steps
     env_steps_per_second(native, policy, n, 10)  # compile or load the cache outside the timing
     # rounds that alternate the two, so that a burst of load on this shared machine hits both; the best of each
     ratios, ours, floor = [], 0.0, 0.0

@@ -2,8 +2,9 @@
 
     python scripts/bench_mount.py [--seconds 20] [--batch 64] [--repeat 3] [--json] [--observers [NAME,...]] [--sky]
 
-Timings, best of ``--repeat``, each per simulation-substep (one ``mj_step`` of one simulation):
-  bare      ``mujoco.mj_step`` in a Python loop on one ``MjData``, nothing else: the baseline;
+Timings, best of ``--repeat``, each per simulation-substep (one RK4 step of one simulation), all on the model the
+engine steps (the MJCF without what only a renderer reads):
+  bare      ``mujoco.mj_step`` (MuJoCo's RK4) in a Python loop on one ``MjData``, nothing else: the baseline;
   batch     ``mujoco.batch.Batch`` stepping ``--batch`` simulations, ``nstep`` = the substeps of a control period,
             no control, no friction: the floor of a Python-driven batch;
   replay    one experiment replay (``replay_many`` of one run, RESO, LuGre, h_m_hat, one thread);
@@ -31,7 +32,8 @@ import numpy as np
 from adrc_mj import BEYOND, OBSERVERS, lti_observer, make_observer, register_observer, replay_many
 from adrc_mj.core.observers import parse_name
 from adrc_mj.core.paper import paper_omega
-from adrc_mj.mount.mjcf import load_model
+from adrc_mj.mount.mjcf import model_for
+from adrc_mj.mount.params import MountParams
 
 #: the omega_o of the observer timings: every new observer is stable there on the identified mount
 OMEGA = 150.0
@@ -73,7 +75,7 @@ def main(argv=None) -> int:
                     help="time --batch two-axis replays on the sky against --batch single-axis ones")
     args = ap.parse_args(argv)
 
-    model = load_model()
+    model = model_for(MountParams(), visual=False)  # the model the engine steps: no geoms, cameras or lights
     data = mujoco.MjData(model)
     periods = int(round(args.seconds / 1e-3))
     nsub = int(round(1e-3 / model.opt.timestep))

@@ -25,6 +25,26 @@ RUNS = [{"observer": "eso3", "omega_o": 140.0, "seed": 1, "overrides": SHORT},
         {"observer": "am-reso", "omega_o": 200.0, "seed": 0, "overrides": SHORT}]  # an unstable observer
 
 
+def test_the_engines_own_model_without_visuals_steps_bit_for_bit_as_the_full_one():
+    # the engine's own models leave out geoms, cameras and lights (only a renderer reads them): the same physics
+    from adrc_mj.mount.engine import MountEngine
+    from adrc_mj.mount.mjcf import model_for
+    from adrc_mj.mount.scenario import mount_scenario
+    from adrc_mj.core.overrides import with_overrides
+
+    scn = with_overrides(mount_scenario("mount"), {"T": 1.0, "t_from": 0.5, "mount.encoder.noise_std": 5e-8})
+    full, bare = model_for(scn.mount), model_for(scn.mount, visual=False)
+    assert full.ngeom > 0 and full.ncam > 0 and bare.ngeom == bare.ncam == bare.nlight == 0
+    S = []
+    for model in (full, None):
+        eng = MountEngine([scn], model=model, record=1000)
+        assert (eng.models[0].ngeom > 0) == (model is not None)
+        eng.reset(seeds=[4])
+        eng.run(ADRCPolicy.for_scenario(scn, "reso", 80.0).rows, 1000)
+        S.append((eng.S.copy(), eng.trace(0)))
+    assert np.array_equal(S[0][0], S[1][0]) and all(np.array_equal(S[0][1][k], S[1][1][k]) for k in S[0][1])
+
+
 def test_a_batch_gives_each_simulation_bit_for_bit_what_it_gets_alone():
     batch = replay_many(RUNS, record=True)
     for run, b in zip(RUNS, batch):

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from adrc_mj.core.validation import check_seed, check_time
+from adrc_mj.mount.mjcf import model_for
 from adrc_mj.mount.render import (QUALITIES, Overlay, azimuth_addresses, check_view, exaggerated_view,
                                   exaggeration_label, make_renderer, set_flags, view_model)
 
@@ -103,7 +104,7 @@ def iter_frames(observer: str = "reso", omega_o: float | None = None, seconds: f
     n_frames = int(round(seconds * fps))
     Ts = scn.mount.Ts
     steps_at = [int(round(i / (fps * Ts))) for i in range(n_frames)]
-    eng = MountEngine([scn])
+    eng = MountEngine([scn], model=model_for(scn.mount))  # a model with its geoms: the frames draw it
     eng.reset(seeds=[noise_seed(seed)])
     policies = [ADRCPolicy.for_scenario(scn, observer, omega_o)]
     if scn.both_axes:

@@ -605,7 +605,7 @@ class MountEngine:
         ``mount.Ts`` must be equal.
     model : the caller's ``MjModel`` for every simulation, or one per simulation, into which each scenario's
         ``mount.axis`` is written (default: ``models/scene.xml`` with each scenario's ``mount.axis``, a model of
-        this engine's own for each axis).
+        this engine's own for each axis, without what only a renderer reads: pass a model to render its state).
     datas : existing ``MjData`` to step (one per simulation; the gymnasium env passes its own), else made here.
     record : number of control periods to keep full traces for (0: costs only).
     stop_on_divergence : stop a simulation once its true error passes the scenario's divergence limit.
@@ -622,7 +622,7 @@ class MountEngine:
             own = {}
             for key, s in zip(keys, self.scenarios):
                 if key not in own:
-                    own[key] = model_for(s.mount)
+                    own[key] = model_for(s.mount, visual=False)
             models = [own[key] for key in keys]
         else:
             models = list(model) if isinstance(model, (list, tuple)) else [model] * n

@@ -30,31 +30,42 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     return copy.copy(_compiled(path))
 
 
-def _compiled(path: str | Path | None = None) -> mujoco.MjModel:
-    """The cached compiled model of ``path``, shared: never handed out, never written."""
+def _compiled(path: str | Path | None = None, visual: bool = True) -> mujoco.MjModel:
+    """The cached compiled model of ``path``, shared: never handed out, never written; ``visual`` False: without
+    its geoms, cameras and lights (:func:`model_for`)."""
     path = Path(path).resolve() if path is not None else model_path()
-    return _compile(path, path.stat().st_mtime_ns if path.is_file() else 0)
+    return _compile(path, path.stat().st_mtime_ns if path.is_file() else 0, visual)
 
 
 @functools.lru_cache(maxsize=16)
-def _compile(path: Path, mtime_ns: int) -> mujoco.MjModel:
+def _compile(path: Path, mtime_ns: int, visual: bool = True) -> mujoco.MjModel:
     if path.exists() and not path.is_file():  # a folder, a FIFO (MuJoCo would wait on it for ever), a device
         raise ValueError(f"mount model {str(path)!r} is not a regular file")
     if path.is_file() and path.stat().st_size > MAX_MJCF_BYTES:
         raise ValueError(f"mount model {str(path)!r} is {path.stat().st_size:,} bytes: no MJCF of a mount is "
                          f"larger than {MAX_MJCF_BYTES:,}")
     try:
-        model = mujoco.MjModel.from_xml_path(str(path))
+        if visual:
+            model = mujoco.MjModel.from_xml_path(str(path))
+        else:  # what only a renderer reads: every forward pass would place them (about a tenth of a step)
+            spec = mujoco.MjSpec.from_file(str(path))
+            for element in [*spec.geoms, *spec.cameras, *spec.lights]:
+                spec.delete(element)
+            model = spec.compile()
     except ValueError as exc:  # MuJoCo's compiler errors (e.g. negative inertia) are ValueErrors
         raise ValueError(f"invalid mount model {path}: {exc}") from exc
     validate_model(model, path)
     return model
 
 
-def model_for(params: MountParams, path: str | Path | None = None) -> mujoco.MjModel:
-    """A model for a simulation with ``params``, owned by the caller: the MJCF with ``params`` written in."""
-    model = load_model(path)
-    apply_params(model, params, _compiled(path))
+def model_for(params: MountParams, path: str | Path | None = None, visual: bool = True) -> mujoco.MjModel:
+    """A model for a simulation with ``params``, owned by the caller: the MJCF with ``params`` written in.
+    ``visual`` False leaves out the geoms, cameras and lights, which only a renderer reads (the inertias are the
+    bodies' own ``<inertial>``; the contacts are off): the same dynamics bit for bit, for a simulation nobody
+    watches."""
+    base = _compiled(path, visual)
+    model = copy.copy(base)
+    apply_params(model, params, base)
     return model
 
 
