@@ -36,16 +36,15 @@ def _returns(S, Ts, steps, stepping, cols, sky, values, obs, reward, flags, done
     """A step's returns off the engine's state, in one pass (numpy's dozen small operations cost a tenth of the
     physics of 64 envs): the info values (``engine.READOUT``), the observation, the reward and the flags
     (terminated, truncated, diverged); on the ``sky`` the reward is the on-sky error's. The copies that did not step
-    (autoreset) get reward 0 and no flags. Marks
-    the copies whose episode ended in ``done``, and returns how many did."""
+    (autoreset) get reward 0 and no flags. Marks the copies whose episode ended in ``done``, and returns how many
+    did."""
     engine._readout(S, Ts, values)
     ended_total = 0
     for i in range(S.shape[0]):
         for j in range(cols.shape[0]):
             obs[i, j] = S[i, cols[j]]
         ended = stepping[i] and S[i, E.S_STATUS] != E.OK
-        error = (math.sqrt(engine.sky_error2(S[i, E.S_E], S[i, E.S_E_EL], S[i, E.S_QD_EL] - S[i, E.S_E_EL])) if sky
-                 else abs(values[1, i]))
+        error = engine.sky_error_now(S, i) if sky else abs(values[1, i])
         reward[i] = error * -ARCSEC if stepping[i] else 0.0
         flags[0, i], flags[1, i] = ended, stepping[i] and not ended and S[i, E.S_K] >= steps
         flags[2, i] = S[i, E.S_STATUS] == E.DIVERGED

@@ -70,7 +70,13 @@ _lugre_model = jit(lugre_update)
 def sky_error2(e, e_el, q_el):
     """The squared on-sky error of azimuth error ``e`` and elevation error ``e_el`` at zenith distance ``q_el``
     (rad^2): ``(dAz cos El)^2 + dEl^2``, and cos(elevation) = sin(zenith distance)."""
-    return (e * np.sin(q_el)) ** 2 + e_el * e_el
+    return (e * math.sin(q_el)) ** 2 + e_el * e_el
+
+
+@jit
+def sky_error_now(S, i):
+    """Simulation ``i``'s on-sky error at the end of its last period (rad), of the motors' true errors."""
+    return math.sqrt(sky_error2(S[i, S_E], S[i, S_E_EL], S[i, S_QD_EL] - S[i, S_E_EL]))
 
 
 @jit
@@ -836,8 +842,7 @@ class MountEngine:
 
     def sky_error(self) -> np.ndarray:
         """Every simulation's on-sky error at the end of the last period (rad), of the motors' true errors."""
-        S = self.S
-        return np.sqrt(sky_error2(S[:, S_E], S[:, S_E_EL], S[:, S_QD_EL] - S[:, S_E_EL]))
+        return np.array([sky_error_now(self.S, i) for i in range(self.n)])
 
     def observation(self, both_axes: bool = False) -> np.ndarray:
         """``[encoder reading, q_d, q_d', q_d'', last applied torque]`` per simulation (and, with ``both_axes``,
