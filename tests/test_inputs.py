@@ -359,6 +359,18 @@ def test_ctrl_c_at_the_terminal_stops_a_dask_sweep_without_a_trace(tmp_path):
     assert 0 < len(read_rows(out, repair=True)) < 9600
 
 
+def test_an_interrupted_dask_sweep_silences_every_logger_of_the_cluster_with_its_own_level():
+    """The teardown's closed-connection tracebacks come through ``tornado.application``, which dask's config gives
+    its own level and handler: silencing the parents alone let one through on a CI run."""
+    pytest.importorskip("dask.distributed")
+    import logging
+    from adrc_mj.core.backends import _cluster_loggers
+    silenced = set(_cluster_loggers())
+    own = {lg for name, lg in logging.root.manager.loggerDict.items() if isinstance(lg, logging.Logger)
+           and name.split(".")[0] in ("distributed", "tornado", "asyncio") and (lg.level or lg.handlers)}
+    assert logging.getLogger("tornado.application") in own and own <= silenced
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.2, 0.5, 1.0, 2.0, 3.5, 5.0])  # loading, simulating, saving, ending
 def test_ctrl_c_during_plot_exits_130_and_leaves_no_partial_png(tmp_path, delay):

@@ -84,6 +84,14 @@ def check_jobs(n_jobs, address: str | None = None) -> int | None:
     return int(n_jobs)
 
 
+def _cluster_loggers():
+    """Dask's, tornado's and asyncio's loggers, children included: dask's config gives some children their own level
+    and handler (``tornado.application`` logs at ERROR), which a parent's level does not reach."""
+    roots = ("distributed", "asyncio", "tornado")
+    names = {*roots, *(name for name in list(logging.root.manager.loggerDict) if name.split(".")[0] in roots)}
+    return [logging.getLogger(name) for name in sorted(names)]
+
+
 @contextlib.contextmanager
 def parallel_backend(backend: str, address: str | None = None, n_jobs: int | None = None):
     """joblib's parallel config for ``backend`` (:data:`BACKENDS`), its workers stopped on the way out, Ctrl-C and
@@ -107,12 +115,11 @@ def parallel_backend(backend: str, address: str | None = None, n_jobs: int | Non
             from dask.distributed import Client, LocalCluster
         except ImportError:
             raise ValueError("backend 'dask' needs dask.distributed: pip install 'adrc-mj[dask]'") from None
-        loggers = [logging.getLogger(name) for name in ("distributed", "asyncio", "tornado")]
-        levels = [lg.level for lg in loggers]
         with contextlib.ExitStack() as stack:
             # after an interrupt, until the cluster is down: Ctrl-C or SIGTERM reached the workers too, and the
             # teardown logs its closed connections (tracebacks of a comm read) for what the user asked for
-            stack.callback(lambda: [lg.setLevel(level) for lg, level in zip(loggers, levels)])
+            levels = {}
+            stack.callback(lambda: [lg.setLevel(level) for lg, level in levels.items()])
             if address:
                 client = stack.enter_context(dask_client(address))
             else:
@@ -126,7 +133,8 @@ def parallel_backend(backend: str, address: str | None = None, n_jobs: int | Non
                 try:
                     yield
                 except BaseException:
-                    for lg in loggers:
+                    for lg in _cluster_loggers():
+                        levels[lg] = lg.level
                         lg.setLevel(logging.CRITICAL)
                     raise
     else:
