@@ -27,10 +27,10 @@
 <mujoco model="telescope_mount">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- RK4: with the LuGre friction at each step's midpoint (adrc_mj.mount.engine) the replay's Table 3 costs are
-       within 1 % of their converged values at 2 steps a 1 ms period; implicitfast, first order, needed 16
+  <!-- RK4, the engine's own (adrc_mj.mount.engine): with the LuGre friction at each of its stages one step a 1 ms
+       period puts every Table 3 cost within 1 % of its converged value; implicitfast, first order, needed 16
        (docs/mount.md, "The physics step"). The engine sets the timestep to Ts / mount.substeps. -->
-  <option integrator="RK4" timestep="0.0005">
+  <option integrator="RK4" timestep="0.001">
     <!-- no geom collides (contype 0): no collision detection to run -->
     <flag contact="disable"/>
   </option>

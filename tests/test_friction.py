@@ -8,7 +8,7 @@ import pytest
 from adrc_mj.core.friction import LuGre, LuGreParams, steady_state, stribeck
 
 P = LuGreParams()
-H = 5e-4  # the mount's physics step
+H = 1e-3  # the mount's physics step
 
 
 def test_defaults_are_the_issue_estimates():

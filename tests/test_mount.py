@@ -46,7 +46,7 @@ def test_model_files_and_structure():
     assert scene.name == "scene.xml" and scene.is_absolute() and scene.is_file()
     mount_xml = model_path("telescope_mount.xml")
     m = mujoco.MjModel.from_xml_path(str(scene))
-    assert m.opt.timestep == 0.0005 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert m.opt.timestep == 0.001 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     for j in ("az_motor", "az_flex", "el_motor", "el_flex"):
         assert m.jnt_type[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] == mujoco.mjtJoint.mjJNT_HINGE
     for cam in ("fixed", "track"):
@@ -177,7 +177,7 @@ def test_the_physics_step_is_the_control_period_over_the_substeps():
     assert Mount(MountParams(Ts=5e-4, substeps=1)).h == 5e-4
     mt = Mount(MountParams(Ts=2e-3, substeps=8))
     assert mt.h == 2.5e-4 and mt.model.opt.timestep == 2.5e-4 and mt.n_substeps == 8
-    assert Mount().n_substeps == 2
+    assert Mount().n_substeps == 1
 
 
 @pytest.mark.parametrize("edit, word", [
@@ -346,7 +346,8 @@ def test_disturbance_torque():
         d.append(mt.tau_disturbance)
     d = np.array(d)
     t0 = np.arange(1000) * mt.Ts
-    expect = 0.2 * 0.5 * (np.sin(46.9 * t0) + np.sin(46.9 * (t0 + mt.h)))  # mean of the two substeps
+    at = [np.sin(46.9 * (t0 + c * mt.h)) for c in (0.0, 0.5, 1.0)]
+    expect = 0.2 * (at[0] + 4 * at[1] + at[2]) / 6  # RK4's mean over its stages (one step a period)
     np.testing.assert_allclose(d, expect, atol=1e-12)
     off = Mount(QUIET)
     off.step(0.0)
@@ -433,7 +434,7 @@ def test_load_side_disturbance_is_a_torque_on_the_fork(share):
     mt.reset()
     mt.step(0.0)
     m, d = mt.model, mt.data
-    t_last = (mt.n_substeps - 1) * mt.h
+    t_last = mt.n_substeps * mt.h  # RK4's last stage, at the step's end, left its torques in qfrc_applied
     tau = 0.3 * math.sin(46.9 * t_last + 1.0)
     expect = np.zeros(m.nv)  # a torque about z on the fork, through MuJoCo's own Jacobian, plus the motor's share
     mujoco.mj_applyFT(m, d, np.zeros(3), np.array([0.0, 0.0, share * tau]), d.xpos[m.body("fork").id],

@@ -71,12 +71,13 @@ def test_recorded_h_m_hat_is_the_friction_model_on_the_estimated_velocity(reso):
     assert np.allclose(s["h_m_hat"], h, rtol=1e-9, atol=1e-12)
 
 
-def test_recorded_disturbance_is_the_mean_over_the_substeps(reso):
+def test_recorded_disturbance_is_the_rk4_mean_over_the_period(reso):
+    # the torque RK4 applies over a step: its stages' weights 1/6, 4/6 (two stages at the middle) and 1/6
     d = SCN.mount.disturbance
     k = np.arange(len(reso.t))
-    subs = [d.amplitude * np.sin(d.omega * (k * 1e-3 + j * 5e-4) + d.phase) for j in (0, 1)]
+    at = [d.amplitude * np.sin(d.omega * (k * 1e-3 + c) + d.phase) for c in (0.0, 5e-4, 1e-3)]
     # the engine's time is a running sum of substeps: 1e-12 s off the exact product after 6000 periods
-    assert np.allclose(reso.signals["tau_disturbance"], np.mean(subs, axis=0), rtol=0, atol=1e-9)
+    assert np.allclose(reso.signals["tau_disturbance"], (at[0] + 4 * at[1] + at[2]) / 6, rtol=0, atol=1e-9)
 
 
 def test_encoder_quantises_to_its_32_bit_quantum():

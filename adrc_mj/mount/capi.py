@@ -1,9 +1,9 @@
-"""MuJoCo's C API from compiled code: ``mj_step`` called straight from numba, raw pointers into ``MjData``, and
-MuJoCo's warnings kept off stdout.
+"""MuJoCo's C API from compiled code: ``mj_forward`` and the checks ``mj_step`` makes called straight from numba,
+raw pointers into ``MjData``, and MuJoCo's warnings kept off stdout.
 
 The engine (:mod:`adrc_mj.mount.engine`) holds each simulation's ``MjModel``, ``MjData`` and array addresses in a
 row of integers and rebuilds typed pointers from them inside its compiled loop: :func:`f64`, :func:`i32` and
-:func:`void` are the casts, :data:`mj_step` the symbol of the wheel's ``libmujoco``.
+:func:`void` are the casts, :data:`mj_forward` and the checks symbols of the wheel's ``libmujoco``.
 
 MuJoCo's warnings are errors in the engine: it reads the warning counters (:func:`warnings_raised`) after every
 period. MuJoCo's own warning printer (stdout and ``MUJOCO_LOG.TXT`` in the working directory) is replaced on
@@ -24,7 +24,10 @@ from adrc_mj.core.jit import jit
 
 LIB_PATH = next(str(p) for p in Path(mujoco.__file__).parent.glob("libmujoco.so*"))
 _llvm.load_library_permanently(LIB_PATH)
-mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
+mj_forward = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
+mj_checkPos = types.ExternalFunction("mj_checkPos", types.void(types.voidptr, types.voidptr))
+mj_checkVel = types.ExternalFunction("mj_checkVel", types.void(types.voidptr, types.voidptr))
+mj_checkAcc = types.ExternalFunction("mj_checkAcc", types.void(types.voidptr, types.voidptr))
 NWARN = int(mujoco.mjtWarning.mjNWARNING)
 
 
@@ -57,14 +60,16 @@ def void(typingctx, addr):
     return types.voidptr(types.uintp), codegen
 
 
-#: the columns of a simulation's row of addresses (``A``): model, data, qpos, qvel, qfrc_applied, ctrl, warnings
-A_MODEL, A_DATA, A_QPOS, A_QVEL, A_QFRC, A_CTRL, A_WARN, NA = range(8)
+#: the columns of a simulation's row of addresses (``A``): model, data, qpos, qvel, qfrc_applied, ctrl, warnings,
+#: qacc, act, act_dot (an actuator's own state, e.g. MuJoCo's native LuGre bristle, which the RK4 step integrates)
+A_MODEL, A_DATA, A_QPOS, A_QVEL, A_QFRC, A_CTRL, A_WARN, A_QACC, A_ACT, A_ACT_DOT, NA = range(11)
 
 
 def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> list[int]:
     """One simulation's row of :data:`A_MODEL` ... :data:`A_WARN`."""
     return [model._address, data._address, data.qpos.ctypes.data, data.qvel.ctypes.data,
-            data.qfrc_applied.ctypes.data, data.ctrl.ctypes.data, data.warning.lastinfo.ctypes.data]
+            data.qfrc_applied.ctypes.data, data.ctrl.ctypes.data, data.warning.lastinfo.ctypes.data,
+            data.qacc.ctypes.data, data.act.ctypes.data, data.act_dot.ctypes.data]
 
 
 @jit

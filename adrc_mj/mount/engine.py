@@ -3,9 +3,16 @@
 Every front-end runs this engine: :class:`adrc_mj.mount.plant.Mount` (N = 1), the replay and Table 3
 (:func:`adrc_mj.mount.replay.replay_many`), the sweeps, the gymnasium env and its native vector env.
 
-Each simulation owns an ``MjData``. Per physics substep the engine writes the vectorised LuGre friction and the
-disturbance into ``qfrc_applied`` and the (lagged) motor torque into ``ctrl``, then calls MuJoCo's C ``mj_step``
-directly from compiled code (numba, through the symbol in the wheel's ``libmujoco``). Per control period it reads
+Each simulation owns an ``MjData``. A physics substep is the classical RK4 step of MuJoCo's own RK4 integrator,
+taken by the engine so that the LuGre friction and the disturbance act at each of its four stages: per stage the
+engine writes them into ``qfrc_applied`` and the (lagged) motor torque into ``ctrl`` and calls MuJoCo's C
+``mj_forward`` directly from compiled code (numba, through the symbol in the wheel's ``libmujoco``). The stiff
+bristles take the same four stages by Cox and Matthews' exponential RK4 (their rate at the step's start, or at the
+end Euler predicts, whichever is larger, integrated exactly; the rest explicitly), so that the whole step is
+fourth order where the motion is smooth and bounded where the bristle is stiff (``a h >> 1``). The friction held at
+the step's midpoint, the engine's first scheme, was second order and set the physics step: 1.2 % off at 1 ms in a
+Table 3 cell (docs/mount.md, "The physics step"); every hinge is a scalar, so ``qpos`` integrates as ``qvel``
+does. Per control period it reads
 the encoder, runs each simulation's own observer ``x+ = Ad x + Bd [y, u]`` and eq. (3), and accumulates Table 3's
 costs; full traces are kept only when asked for. Each simulation runs on its own ``MjData`` and on one thread at a
 time, so a batch gives every simulation bit for bit what it gets alone, on any number of threads.
@@ -16,14 +23,15 @@ the process's worker pool (:mod:`adrc_mj.mount.pool`, :data:`POOL`), each thread
 controllers. numba's own parallel threads (OpenMP) are not used: they took longer to wake than a short job saved,
 and GNU OpenMP aborts a forked child that uses them ("fork() called from a process already using GNU OpenMP").
 
-Why not ``mujoco.batch``: LuGre must act between the substeps, so a batch driven from Python pays a ``Batch.step``
-call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; calling ``mj_step``
+Why not ``mujoco.batch``: LuGre must act between the stages, so a batch driven from Python pays a ``Batch.step``
+call per substep (3.7-8 us at N = 1, measured, above a bare ``mj_step``) plus the numpy work; the engine's RK4 step
 from the compiled loop costs 0.75-0.9x a bare Python ``mj_step`` loop per simulation-step at N = 1 and about 0.45x
 at N = 64 on two threads (``scripts/bench_mount.py`` measures both, beside ``mujoco.batch`` as the floor).
 
 MuJoCo's warnings are errors here: a simulation whose warning counters rise (MuJoCo then resets its state) stops
 with status ``FAILED`` and the warning's text, instead of running on from a reset state (:mod:`adrc_mj.mount.capi`
-keeps MuJoCo's own printer quiet and calls ``mj_step`` from compiled code).
+keeps MuJoCo's own printer quiet and calls ``mj_forward`` and MuJoCo's checks (``mj_checkPos``, ``mj_checkVel``,
+``mj_checkAcc``, as ``mj_step`` does) from compiled code).
 
 The state is one row per simulation in a few float64 arrays with named columns (:mod:`adrc_mj.mount.layout`);
 the per-simulation code reads like the paper's loop.
@@ -40,14 +48,15 @@ import mujoco
 import numba
 import numpy as np
 
-from adrc_mj.core.friction import lugre_midpoint, lugre_update
+from adrc_mj.core.friction import lugre_update
 from adrc_mj.core.jit import jit
 from adrc_mj.core.metrics import ARCSEC
 from adrc_mj.core.nonlinear import hold_step
 from adrc_mj.core.validation import check_budget
 from adrc_mj.mount import pool
-from adrc_mj.mount.capi import (A_CTRL, A_DATA, A_MODEL, A_QFRC, A_QPOS, A_QVEL, NA, NWARN, addresses, f64, mj_step,
-                                void, warnings_raised)
+from adrc_mj.mount.capi import (A_ACT, A_ACT_DOT, A_CTRL, A_DATA, A_MODEL, A_QACC, A_QFRC, A_QPOS, A_QVEL, NA, NWARN,
+                                addresses, f64,
+                                mj_checkAcc, mj_checkPos, mj_checkVel, mj_forward, void, warnings_raised)
 from adrc_mj.mount.layout import *  # noqa: F403 - the loop reads the rows by their column names (P_*, S_*, C_*, I_*)
 from adrc_mj.mount.mjcf import _compiled, apply_params, model_for, validate_model
 
@@ -61,8 +70,6 @@ class SimulationFailed(RuntimeError):
 #: control periods per compiled call: the noise refill, Ctrl-C and the warning checks happen between calls
 CHUNK = 1000
 
-_lugre = jit(lugre_midpoint)
-_FRICTION_ITERATIONS = 3
 _lugre_model = jit(lugre_update)
 
 
@@ -122,19 +129,37 @@ def _reference(P, S, i, t):
 
 
 @jit
-def _friction_midpoint(P, i, col, z, v, v_last, f_last, f_now, minv, h):
-    """The bristle over a physics step and the friction at its middle, ``(z+, F)``. The midpoint velocity solves
-    ``v_mid = v + (h / 2) (a_rest + minv (f_now - F(v_mid)))``: the last step's acceleration with its torques on the
-    motor (``f_last``, friction included) taken out and this step's (``f_now``, friction to come) put in. Fixed
-    point iterations converge by ``h minv dF/dv / 2`` a step (0.02 at 0.5 ms)."""
-    a_rest = (v - v_last) / h - minv * f_last
-    z_end, F = z, 0.0
-    v_mid = v + 0.5 * h * (a_rest + minv * f_last)  # the last step's friction, to start from
-    for _ in range(_FRICTION_ITERATIONS):
-        z_end, F = _lugre(z, v_mid, h, P[i, col], P[i, col + 1], P[i, col + 2], P[i, col + 3], P[i, col + 4],
-                          P[i, col + 5])
-        v_mid = v + 0.5 * h * (a_rest + minv * (f_now - F))
-    return z_end, F
+def _bristle_rate(P, i, col, z, v):
+    """LuGre's bristle coefficient ``a = s0 |v| / g(v)`` (``z' = v - a z``) and the friction torque
+    ``s0 z + s1 z' + s2 v`` at bristle ``z`` and velocity ``v``."""
+    a = 0.0
+    if v != 0.0:
+        r = v * P[i, col + 2]
+        a = P[i, col + 3] * abs(v) / (P[i, col] + P[i, col + 1] * math.exp(-r * r))
+    return a, P[i, col + 3] * z + P[i, col + 4] * (v - a * z) + P[i, col + 5] * v
+
+
+@jit
+def _etd_coefficients(x, h):
+    """Cox and Matthews' ETD-RK4 weights for the rate ``c = x / h <= 0``: ``e^{x/2}``, the stages'
+    ``(e^{x/2} - 1) / c`` and the final step's three; by their Taylor series where ``|x|`` is small (the closed
+    forms cancel), classical RK4's at ``x = 0``."""
+    e2 = math.exp(0.5 * x)
+    if x < -0.5:
+        e, x3 = e2 * e2, x * x * x
+        return (e2, h * (e2 - 1.0) / x, h * (-4.0 - x + e * (4.0 - 3.0 * x + x * x)) / x3,
+                h * (2.0 + x + e * (-2.0 + x)) / x3, h * (-4.0 - 3.0 * x - x * x + e * (4.0 - x)) / x3)
+    q = f1 = f2 = f3 = 0.0
+    p, fm, fm1, fm2, qt = 1.0, 6.0, 2.0, 1.0, 0.5  # x^k; m!, (m-1)!, (m-2)! for m = k + 3; 1 / (2^(k+1) (k+1)!)
+    for k in range(16):
+        q += qt * p
+        f1 += (4.0 / fm - 3.0 / fm1 + 1.0 / fm2) * p
+        f2 += (-2.0 / fm + 1.0 / fm1) * p
+        f3 += (4.0 / fm - 1.0 / fm1) * p
+        p *= x
+        fm2, fm1, fm = fm1, fm, fm * (k + 4)
+        qt *= 0.5 / (k + 2)
+    return e2, h * q, h * f1, h * f2, h * f3
 
 
 @jit
@@ -159,9 +184,18 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
     h, tau_i, delay = P[i, P_H], P[i, P_TAU_I], P[i, P_DELAY]
     amp, w, phase, load = P[i, P_D_AMP], P[i, P_D_W], P[i, P_D_PHASE], P[i, P_D_LOAD]
     lag, t, z_az, z_el, u_prev = S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV]
-    v_az, v_el, f_az, f_el = S[i, S_V_AZ], S[i, S_V_EL], S[i, S_F_AZ], S[i, S_F_EL]
     sum_ta = sum_fr = sum_d = 0.0
     n = int(P[i, P_NSUB])
+    nv = I[I_NV]
+    qacc = numba.carray(f64(A[i, A_QACC]), (nv,))
+    na = I[I_NA]
+    act, act_dot = numba.carray(f64(A[i, A_ACT]), (na,)), numba.carray(f64(A[i, A_ACT_DOT]), (na,))
+    q0, v0, kq, kv = np.empty(nv), np.empty(nv), np.empty((4, nv)), np.empty((4, nv))
+    w0, kw = np.empty(na), np.empty((4, na))
+    fa_on, fe_on = P[i, P_FA_ON] != 0.0, P[i, P_FE_ON] != 0.0
+    ra, nz = np.zeros((2, 4)), np.zeros((2, 4))  # each bristle's rate a and ETD forcing at the four stages
+    zs, z0s, za, a_ref = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
+    e2, qf, f1, f2, f3 = np.ones(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
     for j in range(n):
         # the computation delay holds the last command until delay s into the period; the current loop lags
         # whatever is held: the motor torque of the substep is its mean, exact
@@ -169,27 +203,75 @@ def _plant_period(P, S, A, I, noise, i, cmd, cmd_el):
         lag, area_prev = _lag_segment(lag, u_prev, held, tau_i)
         lag, area = _lag_segment(lag, u, h - held, tau_i)
         ta = (area_prev + area) / h
-        dist = amp * math.sin(w * t + phase)
-        # friction at the step's midpoint velocity (implicit midpoint rule: the force MuJoCo holds over the step is
-        # the friction at the step's middle, second order; at the step's start it made the replay first order)
-        fr = 0.0
-        if P[i, P_FA_ON] != 0.0:
-            z_az, F = _friction_midpoint(P, i, P_FA_FC, z_az, qvel[da], v_az, f_az, ta + dist, P[i, P_MINV_AZ], h)
-            fr, f_az = -F, ta + dist - F
-        if P[i, P_FE_ON] != 0.0:
-            z_el, F = _friction_midpoint(P, i, P_FE_FC, z_el, qvel[de], v_el, f_el, tau_el, P[i, P_MINV_EL], h)
-            qfrc[de], f_el = -F, tau_el - F
-        v_az, v_el = qvel[da], qvel[de]
         ctrl[I[I_U_AZ]] = ta
-        qfrc[da] = dist + fr  # a torque on the fork acts on both hinges of the axis (they share it)
-        qfrc[I[I_DOF_AZF]] = load * dist
-        mj_step(m, d)
+        mj_checkPos(m, d)
+        mj_checkVel(m, d)
+        q0[:] = qpos
+        v0[:] = qvel
+        w0[:] = act
+        # classical RK4 over the mechanics with the friction and the disturbance at each stage; the bristles by
+        # Cox and Matthews' exponential RK4 on the same stages (its stiff rate a_ref exact, a_ref h unbounded)
+        fr = dmean = 0.0
+        zs[0], zs[1] = z0s[0], z0s[1] = z_az, z_el
+        for s in range(4):
+            if s > 0:
+                c = h if s == 3 else 0.5 * h
+                for k in range(nv):
+                    qpos[k] = q0[k] + c * kq[s - 1, k]
+                    qvel[k] = v0[k] + c * kv[s - 1, k]
+                for k in range(na):
+                    act[k] = w0[k] + c * kw[s - 1, k]
+                for b in range(2):
+                    if s == 1:
+                        zs[b] = e2[b] * z0s[b] + qf[b] * nz[b, 0]
+                        za[b] = zs[b]
+                    elif s == 2:
+                        zs[b] = e2[b] * z0s[b] + qf[b] * nz[b, 1]
+                    else:
+                        zs[b] = e2[b] * za[b] + qf[b] * (2.0 * nz[b, 2] - nz[b, 0])
+            ts = t + (0.0 if s == 0 else h if s == 3 else 0.5 * h)
+            dist = amp * math.sin(w * ts + phase)
+            F = 0.0
+            if fa_on:
+                ra[0, s], F = _bristle_rate(P, i, P_FA_FC, zs[0], qvel[da])
+            if fe_on:
+                ra[1, s], Fe = _bristle_rate(P, i, P_FE_FC, zs[1], qvel[de])
+                qfrc[de] = -Fe
+            qfrc[da] = dist - F  # a torque on the fork acts on both hinges of the axis (they share it)
+            qfrc[I[I_DOF_AZF]] = load * dist
+            mj_forward(m, d)
+            mj_checkAcc(m, d)
+            for k in range(nv):
+                kq[s, k] = qvel[k]
+                kv[s, k] = qacc[k]
+            for k in range(na):
+                kw[s, k] = act_dot[k]
+            if s == 0:  # each bristle's stiff rate: its largest of the start and the end Euler predicts
+                if fa_on:
+                    a_ref[0] = max(ra[0, 0], _bristle_rate(P, i, P_FA_FC, 0.0, v0[da] + h * qacc[da])[0])
+                if fe_on:
+                    a_ref[1] = max(ra[1, 0], _bristle_rate(P, i, P_FE_FC, 0.0, v0[de] + h * qacc[de])[0])
+                for b in range(2):
+                    e2[b], qf[b], f1[b], f2[b], f3[b] = _etd_coefficients(-a_ref[b] * h, h)
+            nz[0, s] = qvel[da] - (ra[0, s] - a_ref[0]) * zs[0]
+            nz[1, s] = qvel[de] - (ra[1, s] - a_ref[1]) * zs[1]
+            wgt = (1.0 if s == 0 or s == 3 else 2.0) / 6.0
+            fr -= wgt * F
+            dmean += wgt * dist
+        for k in range(nv):
+            qpos[k] = q0[k] + h / 6.0 * (kq[0, k] + 2.0 * kq[1, k] + 2.0 * kq[2, k] + kq[3, k])
+            qvel[k] = v0[k] + h / 6.0 * (kv[0, k] + 2.0 * kv[1, k] + 2.0 * kv[2, k] + kv[3, k])
+        for k in range(na):
+            act[k] = w0[k] + h / 6.0 * (kw[0, k] + 2.0 * kw[1, k] + 2.0 * kw[2, k] + kw[3, k])
+        if fa_on:
+            z_az = e2[0] * e2[0] * z_az + f1[0] * nz[0, 0] + 2.0 * f2[0] * (nz[0, 1] + nz[0, 2]) + f3[0] * nz[0, 3]
+        if fe_on:
+            z_el = e2[1] * e2[1] * z_el + f1[1] * nz[1, 0] + 2.0 * f2[1] * (nz[1, 1] + nz[1, 2]) + f3[1] * nz[1, 3]
         t += h
         sum_ta += ta
         sum_fr += fr
-        sum_d += dist
+        sum_d += dmean
     S[i, S_LAG], S[i, S_T], S[i, S_Z_AZ], S[i, S_Z_EL], S[i, S_U_PREV] = lag, t, z_az, z_el, u
-    S[i, S_V_AZ], S[i, S_V_EL], S[i, S_F_AZ], S[i, S_F_EL] = v_az, v_el, f_az, f_el
     S[i, S_TAU_CMD], S[i, S_TAU_SAT], S[i, S_TAU_EL] = cmd, u, tau_el
     S[i, S_TAU_APPLIED], S[i, S_TAU_FR], S[i, S_TAU_D] = sum_ta / n, sum_fr / n, sum_d / n
 
@@ -675,7 +757,7 @@ class MountEngine:
         dof = {j: int(m0.jnt_dofadr[i]) for j, i in self._joints.items()}
         self.qa, self.dof = qa, dof
         self.I = np.array([m0.nq, m0.nv, m0.nu, qa["az_motor"], qa["az_flex"], qa["el_motor"], dof["az_motor"],
-                           dof["az_flex"], dof["el_motor"], uid("az"), uid("el")], dtype=np.int64)
+                           dof["az_flex"], dof["el_motor"], uid("az"), uid("el"), m0.na], dtype=np.int64)
         self.A = np.array([addresses(m, d) for m, d in zip(self.models, self.datas)], dtype=np.uintp)
         self._noise_std = self.P[:, P_ENC_NOISE]
         self._noise_buf = CHUNK + 2  # a chunk of periods and the reading at reset fit between two refills

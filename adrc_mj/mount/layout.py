@@ -23,15 +23,14 @@ import numpy as np
  P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
  P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, P_MINV_AZ, P_MINV_EL,
  P_REF_ADDR, P_REF_LEN, P_BOTH, P_LIM_EL, P_JAZ_A, P_JAZ_B, P_JAZ_C, P_JAZ_LIVE, NP) = range(48)
-# Plant state: time, period count, bristles, the motor velocities and the torques on them (but friction) one
-# physics step back (for the friction's midpoint velocity), current loop and the command still held by the delay,
-# encoder readings, the period's torques (means over its substeps), the reference at the end of the period, true
-# error, motor and load azimuth, running costs, status, noise read index; the elevation's reference, true error and
-# costs, and the on-sky error's sum of squares and peak.
-(S_T, S_K, S_Z_AZ, S_Z_EL, S_V_AZ, S_V_EL, S_F_AZ, S_F_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD,
+# Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder
+# readings, the period's torques (means over its substeps), the reference at the end of the period, true error,
+# motor and load azimuth, running costs, status, noise read index; the elevation's reference, true error and costs,
+# and the on-sky error's sum of squares and peak.
+(S_T, S_K, S_Z_AZ, S_Z_EL, S_LAG, S_U_PREV, S_Y, S_Y_PREV, S_Y_EL, S_TAU_CMD,
  S_TAU_SAT, S_TAU_APPLIED, S_TAU_FR, S_TAU_D, S_TAU_EL, S_QD, S_DQD, S_DDQD, S_E, S_Q, S_Q_LOAD, S_SUM_E, S_SUM_U,
  S_N_COST, S_N_SAT, S_STATUS, S_FAIL_T, S_FAIL_INFO, S_NOISE_I,
- S_QD_EL, S_DQD_EL, S_DDQD_EL, S_E_EL, S_SUM_E_EL, S_SUM_U_EL, S_N_SAT_EL, S_SUM_SKY2, S_PEAK_SKY, NS) = range(43)
+ S_QD_EL, S_DQD_EL, S_DDQD_EL, S_E_EL, S_SUM_E_EL, S_SUM_U_EL, S_N_SAT_EL, S_SUM_SKY2, S_PEAK_SKY, NS) = range(39)
 # Controller: eq. (3)'s gains, switch-on and limit, sample period, the LuGre model of h_m_hat, a stepped
 # observer's RK4 steps a period (0: an LTI observer, x+ = Ad x + Bd [y, u]), the address of its right-hand side, its
 # size and parameter count; then its state: period count, pending measurement, estimates, h_m_hat, the model's
@@ -64,7 +63,7 @@ COSTS = READOUT[7:]
 SKY_COSTS = ("J_e_el", "J_u_el", "saturated_el", "sky_rms_arcsec", "sky_peak_arcsec")
 
 # model indices shared by all simulations (``I``): sizes, then qpos/dof/actuator addresses
-I_NQ, I_NV, I_NU, I_QA_AZ, I_QA_AZF, I_QA_EL, I_DOF_AZ, I_DOF_AZF, I_DOF_EL, I_U_AZ, I_U_EL, NI = range(12)
+I_NQ, I_NV, I_NU, I_QA_AZ, I_QA_AZF, I_QA_EL, I_DOF_AZ, I_DOF_AZF, I_DOF_EL, I_U_AZ, I_U_EL, I_NA, NI = range(13)
 
 
 def _lugre_row(p) -> list[float]:

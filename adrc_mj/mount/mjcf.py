@@ -116,6 +116,10 @@ def validate_model(m: mujoco.MjModel, name="<given MjModel>") -> None:
         check_that(bool(np.all(m.body_inertia[b] > 0.0)),
                f"body {body!r}: principal inertias must be positive, got {m.body_inertia[b].tolist()}")
     check_that(m.opt.timestep > 0.0, f"model timestep must be positive, got {m.opt.timestep}")
+    scalar = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    check_that(m.nq == m.nv and all(int(t) in scalar for t in m.jnt_type),
+               f"mount model {name}: every joint must be a hinge or a slide (the engine's RK4 integrates qpos as "
+               f"qvel), got joint types {[int(t) for t in m.jnt_type]}")
     for actuator in ("az", "el"):
         check_that(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator) >= 0,
                f"mount model {name} has no actuator named {actuator!r}")

@@ -196,7 +196,8 @@ class MountParams:
     """Every switch of the mount simulation.
 
     Ts : control period (s), default 1e-3.
-    substeps : physics steps per control period (the model's timestep is ``Ts / substeps``).
+    substeps : physics steps per control period (the model's timestep is ``Ts / substeps``); one RK4 step of 1 ms
+        is converged (every Table 3 cell within 1 % of its value at four; docs/mount.md, "The physics step").
     friction_az, friction_el : each motor joint's LuGre friction (:class:`Friction`).
     disturbance : external torque on the azimuth motor (:class:`DisturbanceParams`).
     encoder : :class:`EncoderParams`.
@@ -211,7 +212,7 @@ class MountParams:
     """
 
     Ts: float = 1e-3
-    substeps: int = 2
+    substeps: int = 1
     friction_az: Friction = field(default_factory=Friction)
     friction_el: Friction = field(default_factory=lambda: Friction(lugre=ELEVATION_FRICTION))
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)

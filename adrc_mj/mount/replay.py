@@ -24,7 +24,7 @@ from adrc_mj.mount.scenario import MountScenario, mount_scenario
 
 COSTS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
 STATUSES = ("ok", "saturated", "diverged", "unstable", "failed")
-#: least wall time of one simulation-period on the engine (two substeps, all cores of a fast machine): a request
+#: least wall time of one simulation-period on the engine (one RK4 substep, all cores of a fast machine): a request
 #: refused at this speed would surely run past the time limit
 SECONDS_PER_PERIOD = 1e-6
 #: replays per compiled batch on a cluster: enough to keep a worker's core busy, few enough to lose on a kill
