@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from adrc_mj.core.paper import paper_row
-from adrc_mj.mount.identify import (FIXED, HYPOTHESES, PARAMETERS, ROUNDING, Problem, findings, identify, laplace,
-                                    nominal, paper_targets, posterior, residual_names, scenario_overrides,
-                                    _prediction_scores)
+from adrc_mj.mount.identify import (FIXED, HYPOTHESES, PARAMETERS, ROUNDING, Problem, chain_diagnostics, findings,
+                                    identify, laplace, nominal, paper_targets, posterior, residual_names,
+                                    scenario_overrides, _cma_stop, _prediction_scores)
 from adrc_mj.mount.params import model_path
 from adrc_mj.mount.replay import replay_many
 from adrc_mj.mount.scenario import load_identified
@@ -50,7 +50,7 @@ def _synthetic_targets():
 def test_identification_recovers_known_parameters_from_their_costs():
     targets = _synthetic_targets()
     pb = Problem(**QUICK, targets=targets, use_prior=False)
-    out = identify(pb, draws=8, starts=2, progress=False)
+    out = identify(pb, generations=8, population=8, starts=2, progress=False)
     found = pb.values(out["best"]["x"])
     assert found["friction_level"] == pytest.approx(TRUTH["friction_level"], rel=0.02)
     assert found["dist_amplitude"] == pytest.approx(TRUTH["dist_amplitude"], rel=0.15)
@@ -58,11 +58,11 @@ def test_identification_recovers_known_parameters_from_their_costs():
     assert out["search"]["converged"] and out["search"]["starts_at_best"] == 2
 
 
-@pytest.mark.parametrize("kill_at", [3, 7])  # in the first search, in the second
+@pytest.mark.parametrize("kill_at", [2, 5, 9])  # in the global search, in the first local one, in the second
 def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path, kill_at):
     targets = _synthetic_targets()
     kw = dict(**QUICK, targets=targets)
-    search = dict(draws=4, starts=2, polish_nfev=3, progress=False)
+    search = dict(generations=2, population=4, starts=2, polish_nfev=3, progress=False)
     whole = identify(Problem(**kw, log=tmp_path / "a.jsonl"), **search)
     log = tmp_path / "b.jsonl"
     first = Problem(**kw, log=log)
@@ -107,6 +107,7 @@ class _Gaussian:
     def __init__(self, mean, cov, lower=None):
         self.mean, self.inv = np.asarray(mean), np.linalg.inv(cov)
         self.lower, self.upper = self.mean - 50.0 if lower is None else np.asarray(lower), self.mean + 50.0
+        self.free = [f"x{k}" for k in range(len(self.mean))]
 
     def evaluate(self, X):
         X = np.atleast_2d(X)
@@ -118,10 +119,32 @@ def test_the_posterior_sampler_draws_a_known_density():
     mean, cov = np.array([1.0, -2.0]), np.array([[0.04, 0.018], [0.018, 0.09]])
     post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=6000, seed=3, progress=False)
     chain = np.array([r["x"] for r in post["chain"]])
-    assert 0.15 < post["acceptance"] < 0.5 and post["distinct"] <= post["accepted"] + 16
+    assert 0.22 < post["acceptance"] < 0.38 and post["distinct"] <= post["accepted"] + 16  # the target's 0.3
     assert post["kept"] == len(post["chain"]) == 16 * (6000 // 16 - 8)
     assert np.allclose(chain.mean(axis=0), mean, atol=0.03)
     assert np.allclose(np.cov(chain.T), cov, rtol=0.2, atol=0.004)
+
+
+def test_the_chain_diagnostics_tell_mixed_chains_from_stuck_and_correlated_ones():
+    rng = np.random.default_rng(0)
+    iid = rng.standard_normal((400, 16, 1))
+    mixed = chain_diagnostics(iid)
+    assert mixed["r_hat"][0] == pytest.approx(1.0, abs=0.01) and 0.7 * 6400 < mixed["ess"][0] < 1.3 * 6400
+    apart = chain_diagnostics(iid + np.arange(16)[None, :, None])  # each chain stuck in its own place
+    assert apart["r_hat"][0] > 2.0
+    ar = np.zeros((400, 16, 1))  # AR(1) at 0.9: tau = (1 + 0.9) / (1 - 0.9) = 19
+    for k in range(1, 400):
+        ar[k] = 0.9 * ar[k - 1] + rng.standard_normal((16, 1))
+    assert 6400 / 19 * 0.6 < chain_diagnostics(ar)["ess"][0] < 6400 / 19 * 1.5
+
+
+def test_the_global_search_stops_at_its_own_criteria():
+    spread = np.full(3, 0.5)
+    assert _cma_stop([10.0, 9.0], spread) is None
+    assert "spread" in _cma_stop([10.0, 9.0], np.full(3, 0.01))
+    flat = [10.0] + [5.0 - 0.01 * k for k in range(7)]
+    assert "moved by less than" in _cma_stop(flat, spread)
+    assert _cma_stop(flat[:-1] + [4.0], spread) is None  # still finding better
 
 
 def test_a_longer_posterior_extends_a_shorter_ones_chains():

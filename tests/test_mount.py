@@ -130,7 +130,7 @@ def test_modal_analysis_of_the_linearised_model(home):
 
 def test_free_decay_through_the_simulator():
     """Rotor free, tube twisted on the azimuth compliance, released: the Mount's own substepping
-    (implicitfast, 0.5 ms) rings at the 75 rad/s mode with ~3 % damping."""
+    (RK4, 1 ms) rings at the 75 rad/s mode with ~3 % damping."""
     mt = Mount(QUIET)
     mt.reset()
     d = mt.data

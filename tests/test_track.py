@@ -62,7 +62,7 @@ def test_without_friction_and_damping_the_azimuths_momentum_and_the_energy_are_c
         return (M @ d.qvel)[_joint(m, "az_motor")], d.energy.sum()
     p0, e0 = momentum_and_energy()
     tilts = []
-    for _ in range(4000):  # 2 s at 0.5 ms
+    for _ in range(4000):  # 4 s at 1 ms
         mujoco.mj_step(m, d)
         tilts.append(d.qpos[_joint(m, "el_motor", "q")])
     p1, e1 = momentum_and_energy()

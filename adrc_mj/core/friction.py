@@ -8,7 +8,7 @@ The model, for a joint of velocity ``v`` (rad/s)::
 
 The bristle stiffness ``s0`` (~1e5 N m/rad) makes ``z`` stiff: for a held velocity ``v`` the bristle
 equation is linear, ``z' = v - a z`` with ``a = s0 |v| / g(v)``, and its time constant ``1/a`` falls below
-a 0.5 ms physics step at a few mrad/s.  Explicit Euler (``z+ = z + h z'``) is unstable once ``a h > 2``.
+a 1 ms physics step at a few mrad/s.  Explicit Euler (``z+ = z + h z'``) is unstable once ``a h > 2``.
 :class:`LuGre` therefore integrates ``z`` exactly over a step with ``v`` held (zero-order hold)::
 
     z+ = z_ss + (z - z_ss) exp(-a h),   z_ss = v / a = g(v) sign(v) / s0
@@ -33,7 +33,7 @@ import numpy as np
 
 from adrc_mj.core.validation import check
 
-__all__ = ["LuGreParams", "LuGre", "lugre_update", "lugre_midpoint", "stribeck", "steady_state"]
+__all__ = ["LuGreParams", "LuGre", "lugre_update", "stribeck", "steady_state"]
 
 
 def lugre_update(z, v, h, Fc, dF, inv_vs, s0, s1, s2):
@@ -52,25 +52,6 @@ def lugre_update(z, v, h, Fc, dF, inv_vs, s0, s1, s2):
         z = z_ss + (z - z_ss) * math.exp(-a * h)
         zdot = v - a * z
     return z, zdot, s0 * z + s1 * zdot + s2 * v
-
-
-def lugre_midpoint(z, v, h, Fc, dF, inv_vs, s0, s1, s2):
-    """One physics step of the plant's friction: the exact bristle step at held ``v`` (the step's midpoint
-    velocity), and the force at the step's midpoint, ``s0 z(h/2) + s1 z'(h/2) + s2 v``: ``(z+, F)``.
-
-    The force a step applies is then the midpoint rule's, second order in ``h`` where the motion is smooth (the
-    end-of-step force of :func:`lugre_update` is first order: it lags half a step), and still bounded where the
-    bristle is stiff (``a h >> 1``, ``z(h/2)`` is already ``z_ss``).
-    """
-    if v == 0.0:
-        return z, s0 * z
-    r = v * inv_vs
-    g = Fc + dF * math.exp(-r * r)
-    a = s0 * (v if v > 0.0 else -v) / g
-    z_ss = v / a
-    half = math.exp(-0.5 * a * h)
-    z_mid = z_ss + (z - z_ss) * half
-    return z_ss + (z - z_ss) * half * half, s0 * z_mid + s1 * (v - a * z_mid) + s2 * v
 
 
 @dataclass(frozen=True)

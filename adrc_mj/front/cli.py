@@ -462,7 +462,8 @@ def cmd_identify(args):
         with contextlib.ExitStack() as stack:
             if args.backend != "local":  # locally the compiled engine threads over each batch by itself
                 stack.enter_context(parallel_backend(args.backend, args.address, args.jobs))
-            result = ident.identify(problem, draws=args.draws, starts=args.starts, seed=args.seed,
+            result = ident.identify(problem, generations=args.generations, population=args.population,
+                                    starts=args.starts, seed=args.seed,
                                     polish_nfev=args.jacobians, start=x_start, progress=not args.no_progress)
             lap = ident.laplace(problem, result["best"]["x"])
             post = ident.posterior(problem, result["best"]["x"], lap["covariance"], proposals=args.posterior,
@@ -689,15 +690,16 @@ def _main(argv):
                         "64 replays per task)")
     p.add_argument("--address", default=None, help="a running Dask scheduler or Ray head (default: start one here)")
     p.add_argument("--jobs", type=int, default=None, help="workers of a cluster started here (default: one per core)")
-    p.add_argument("--draws", type=int, default=64, help="the first look: draws from the priors, one batch")
-    p.add_argument("--starts", type=int, default=3, help="local searches, from the best draws")
+    p.add_argument("--generations", type=int, default=20, help="the global search's (CMA-ES) generations at most")
+    p.add_argument("--population", type=int, default=16, help="CMA-ES's population: one batch of replays")
+    p.add_argument("--starts", type=int, default=2, help="local searches, from the global search's best points")
     p.add_argument("--jacobians", type=int, default=16, help="Jacobians each local search may take at most")
     p.add_argument("--posterior", type=int, default=768,
                    help="posterior proposals, 16 chains' worth per round (0: none)")
     p.add_argument("--rounding", type=int, default=None,
                    help="fit Table 3 with each cell moved within its printed rounding, by this seed's draw")
     p.add_argument("--start", default=None, help="an identification file: refit locally from its optimum")
-    p.add_argument("--seed", type=int, default=0, help="the seed of the starts' and the posterior's draws")
+    p.add_argument("--seed", type=int, default=0, help="the seed of the global search and the posterior")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_identify)
 

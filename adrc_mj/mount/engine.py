@@ -631,23 +631,6 @@ def _readout(S, Ts, out):
 
 
 # ---------------------------------------------------------------------------------------------- Python side
-def _inverse_inertias(m) -> tuple[float, float]:
-    """The azimuth and elevation motors' accelerations per unit torque, at home: how a jump of their torque moves
-    the friction's midpoint velocity."""
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0) if m.nkey else mujoco.mj_resetData(m, d)
-    mujoco.mj_forward(m, d)
-    dofs = [int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in ("az_motor", "el_motor")]
-    out = []
-    for dof in dofs:
-        unit = np.zeros((1, m.nv))
-        unit[0, dof] = 1.0
-        x = np.empty_like(unit)
-        mujoco.mj_solveM(m, d, x, unit)
-        out.append(float(x[0, dof]))
-    return out[0], out[1]
-
-
 def azimuth_inertia(m) -> tuple[float, float, float]:
     """``(a, b, c)`` of the azimuth motor's inertia ``J_az(el) = a + b sin^2 el + c sin el cos el`` at the tube's
     tilt ``el`` from zenith (the rest of the model at home): exact for bodies that turn with the tilt about one
@@ -731,7 +714,6 @@ class MountEngine:
         self.P = np.array([plant_row(s) for s in self.scenarios])
         for m in {id(m): m for m in self.models}.values():
             rows = [i for i, mi in enumerate(self.models) if mi is m]
-            self.P[rows, P_MINV_AZ], self.P[rows, P_MINV_EL] = _inverse_inertias(m)
             self.P[rows, P_JAZ_A], self.P[rows, P_JAZ_B], self.P[rows, P_JAZ_C] = azimuth_inertia(m)
         self._tables = {}  # each distinct tabulated reference once, alive as long as the engine (P holds addresses)
         for i, s in enumerate(self.scenarios):

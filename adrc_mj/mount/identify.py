@@ -25,15 +25,16 @@ readings (:data:`HYPOTHESES`): the card's and the paper's (the structure resonat
 5 % around 75; or free, flat in 6-24 Hz. AM RESO's cells and spectrum are means over the disturbance's phase
 (:data:`PHASES`): its loop is chaotic.
 
-**The search.** ``least_squares`` (trust region reflective, bounded) to its tolerances from the priors' centres
-and from draws from the priors, its finite-difference Jacobian one batch of replays on the compiled engine; the
-best is the fit, and how many starts reach it says whether there is one basin. How each ended is recorded.
+**The search.** CMA-ES from the priors' centres (a population a batch of replays on the compiled engine) to its
+convergence criterion, then ``least_squares`` (trust region reflective, bounded) to its tolerances from its best
+points, its finite-difference Jacobian one batch; the best is the fit, and how many starts reach it says whether
+there is one basin. How each stage ended is recorded.
 
 **The uncertainty.** The Gauss-Newton (Laplace) covariance at the optimum, the singular values of the Jacobian in
 prior units and the parameter combinations they belong to; and a sampled posterior by random-walk Metropolis,
 16 chains side by side (one batch of replays per round), steps shaped by the Laplace covariance and scaled in a
-burn-in. Its size, acceptance and distinct samples are recorded, and each of the paper's findings is evaluated on
-every sample.
+burn-in to a target acceptance. Its size, acceptance, distinct samples, R-hat and effective size are recorded,
+and each of the paper's findings is evaluated on every sample.
 
 Every evaluation is appended to a JSON Lines log: a killed identification reruns the same path (the search, the
 chains) and takes each known evaluation from the log, so it resumes to the same result.
@@ -455,13 +456,10 @@ class Problem:
     def residuals(self, x) -> np.ndarray:
         return np.array(self.evaluate(x)[0]["residuals"])
 
-    def draw_prior(self, size: int, seed: int) -> np.ndarray:
-        """``size`` fitted vectors from the priors (flat ones uniform in the box), clipped into the box: the search's
-        first population, where the physics and the paper put the unknowns rather than the whole box."""
-        rng = np.random.default_rng(seed)
-        cols = [rng.uniform(lo, hi, size) if w is None else rng.normal(c, w, size)
-                for (c, w), lo, hi in zip(self.prior, self.lower, self.upper)]
-        return np.clip(np.column_stack(cols), self.lower, self.upper)
+    def widths(self) -> np.ndarray:
+        """Each parameter's prior width in the fitted coordinate, a quarter of its box where the prior is flat."""
+        return np.array([w if w is not None else (self.upper[k] - self.lower[k]) / 4.0
+                         for k, (_, w) in enumerate(self.prior)])
 
     def steps(self, x, step: float = 1e-2) -> np.ndarray:
         """The finite-difference steps at ``x``: a share of each parameter's box (the friction makes the costs rough
@@ -505,39 +503,63 @@ def residual_names(problem: Problem) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------- the search
-def identify(problem: Problem, draws: int = 64, starts: int = 3, seed: int = 0, polish_nfev: int = 16, start=None,
-             progress: bool = True) -> dict:
-    """The search: ``draws`` vectors from the priors (:meth:`Problem.draw_prior`, the priors' centres among them),
-    evaluated as one batch, then least squares (trust region reflective, bounded) to its tolerances from the best
-    ``starts`` of them that lie apart (5 % of the box), each at most ``polish_nfev`` Jacobians. The best is the fit,
-    and how many starts reach it (within 1 % of its loss, or :data:`AT_BEST`) says whether the search found one
-    basin or several.
-    ``start`` (a fitted vector) replaces them: a local refit from there. A search whose replays would run past the
-    time limit is refused before it starts.
+def identify(problem: Problem, generations: int = 20, population: int = 16, starts: int = 2, seed: int = 0,
+             polish_nfev: int = 16, start=None, progress: bool = True) -> dict:
+    """The search. Global: CMA-ES (pycma) on the loss in the fitted coordinates, from the priors' centres with the
+    priors' widths as its first spread (a flat prior: a quarter of its box), ``population`` vectors a generation
+    evaluated as one batch, until its own criterion (:func:`_cma_stop`) or ``generations``. Local: least squares
+    (trust region reflective, bounded) to its tolerances from the best ``starts`` of its evaluations that lie apart
+    (5 % of the box), each at most ``polish_nfev`` Jacobians. The best is the fit, and how many starts reach it
+    (within 1 % of its loss, or :data:`AT_BEST`) says whether the search found one basin or several.
+    ``start`` (a fitted vector) replaces the global stage: a local refit from there. A search whose replays would
+    run past the time limit is refused before it starts.
 
-    Differential evolution (scipy's, to its convergence criterion) took 40 generations of 24 replay sets without
-    nearing it: the losses of a population spread over three decades where AM RESO's loop meets its stability
-    edge, and a local search from a point where AM RESO's loop saturates sees no slope out of it (its cells
-    saturate at FAIL). The first look across the priors finds where AM RESO works."""
+    Why CMA-ES: the landscape is rough on every scale where AM RESO's loop is chaotic (a 1e-4 change moves its J_e
+    by up to 5 %) and it has several basins; 64 draws from the priors and three least-squares starts from the best
+    of them ended at losses 15.0 and 23.5 under two seeds. A population that adapts its spread averages over the
+    roughness; differential evolution (scipy's) needed more than 40 generations of 24 replay sets."""
+    import cma
     from scipy.optimize import least_squares
 
-    draws = check_number("draws", draws, 1, integer=True)
+    generations = check_number("generations", generations, 1, integer=True)
+    population = check_number("population", population, 4, integer=True)
     starts = check_number("starts", starts, 1, integer=True)
     polish_nfev = check_number("polish_nfev", polish_nfev, 1, integer=True)
     n = len(problem.free)
-    evaluations = (draws if start is None else 0) + starts * polish_nfev * (n + 1)
+    evaluations = (generations * population if start is None else 0) + starts * polish_nfev * (n + 1)
     periods = _periods(problem)
-    check_time(f"identify with {draws} draws and {starts} start(s) of up to {polish_nfev} Jacobians each (about "
-               f"{evaluations:,} evaluations of {periods:,} control periods)", evaluations * periods,
-               SECONDS_PER_PERIOD)
+    check_time(f"identify with {generations} generations of {population} and {starts} start(s) of up to "
+               f"{polish_nfev} Jacobians each (about {evaluations:,} evaluations of {periods:,} control periods)",
+               evaluations * periods, SECONDS_PER_PERIOD)
     t0 = time.perf_counter()
-    bar = _bar(progress, 1 + starts * polish_nfev, "identify")
+    bar = _bar(progress, (0 if start is not None else generations) + starts * polish_nfev, "identify")
+    glob = None
     if start is not None:
         points = [np.clip(np.asarray(start, dtype=float), problem.lower, problem.upper)]
     else:
-        first = problem.draw_prior(draws, seed)
-        first[0] = problem.x0
-        ranked = sorted(problem.evaluate(first), key=lambda r: r["loss"])
+        spread = problem.widths()
+        es = cma.CMAEvolutionStrategy(problem.x0.tolist(), 1.0, {
+            "bounds": [problem.lower.tolist(), problem.upper.tolist()], "CMA_stds": spread.tolist(),
+            "popsize": population, "seed": seed + 1, "verbose": -9, "verb_log": 0, "verb_disp": 0,
+            "tolfun": 0, "tolfunhist": 0, "tolx": 0, "tolflatfitness": 10**9, "tolstagnation": 10**9})
+        bests, reason = [], f"the generation limit ({generations})"
+        for g in range(generations):
+            X = np.array(es.ask())
+            rows = problem.evaluate(X)
+            es.tell(X.tolist(), [r["loss"] for r in rows])
+            bests.append(es.result.fbest)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(best=f"{bests[-1]:.4g}", evals=len(problem.visited))
+            stop = _cma_stop(bests, es.result.stds / spread)
+            if stop:
+                reason = stop
+                break
+        glob = {"method": f"CMA-ES (pycma), population {population}", "generations": len(bests),
+                "evaluations": len(bests) * population, "stopped": reason, "converged": reason != (
+                    f"the generation limit ({generations})"), "best_by_generation": bests,
+                "final_spread": (es.result.stds / spread).tolist()}
+        ranked = sorted(problem.visited.values(), key=lambda r: r["loss"])
         points = []
         for row in ranked:
             x = np.array(row["x"])
@@ -545,8 +567,6 @@ def identify(problem: Problem, draws: int = 64, starts: int = 3, seed: int = 0, 
                 points.append(x)
             if len(points) == starts:
                 break
-        if bar is not None:
-            bar.update(1)
 
     def jac(x):
         if bar is not None:
@@ -570,15 +590,29 @@ def identify(problem: Problem, draws: int = 64, starts: int = 3, seed: int = 0, 
     best = min(problem.visited.values(), key=lambda r: r["loss"])
     lead = min(searches, key=lambda r: r["loss"])
     return {"best": best,
-            "search": {"method": f"least_squares (trf) from the best {len(searches)} of "
-                                 f"{draws if start is None else 0} draws from the priors",
-                       "draws": draws if start is None else 0, "starts": len(searches),
-                       "converged": lead["converged"],
+            "search": {"method": ("least_squares (trf) from the given start" if glob is None else
+                                  f"{glob['method']}, then least_squares (trf) from its best {len(searches)}"),
+                       "global": glob, "starts": len(searches), "converged": lead["converged"],
                        "starts_at_best": sum(r["loss"] <= lead["loss"] + max(0.01 * lead["loss"], AT_BEST)
                                              for r in searches),
                        "runs": searches},
             "evaluations": len(problem.visited), "simulated": problem.evaluations,
             "wall_s": time.perf_counter() - t0}
+
+
+#: CMA-ES has converged when its spread is this share of the priors' in every coordinate, or its best loss moved by
+#: less than :data:`AT_BEST` over this many generations
+CMA_SPREAD, CMA_FLAT = 0.05, 6
+
+
+def _cma_stop(bests: list[float], spread) -> str | None:
+    """Why the global stage stops after the generations whose best-so-far losses are ``bests``, its spread
+    ``spread`` in units of the priors' (None: go on)."""
+    if np.max(spread) < CMA_SPREAD:
+        return f"its spread under {CMA_SPREAD:g} of the priors' in every parameter"
+    if len(bests) > CMA_FLAT and bests[-1 - CMA_FLAT] - bests[-1] < AT_BEST:
+        return f"its best loss moved by less than {AT_BEST:g} in {CMA_FLAT} generations"
+    return None
 
 
 def _periods(problem: Problem) -> int:
@@ -604,9 +638,7 @@ def laplace(problem: Problem, x) -> dict:
     names = residual_names(problem)
     data = [i for i, name in enumerate(names) if not name.startswith("prior ")]
     cov = np.linalg.pinv(J.T @ J)
-    widths = np.array([w if w is not None else (problem.upper[k] - problem.lower[k]) / 4.0
-                       for k, (_, w) in enumerate(problem.prior)])
-    Jd = J[data] * widths  # the data's residuals per prior width of each parameter
+    Jd = J[data] * problem.widths()  # the data's residuals per prior width of each parameter
     u, s, vt = np.linalg.svd(Jd, full_matrices=False)
     hat = J[data] @ cov @ J[data].T
     return {"jacobian": J.tolist(), "residual_names": names, "covariance": cov.tolist(),
@@ -616,15 +648,40 @@ def laplace(problem: Problem, x) -> dict:
             "effective_parameters": float(np.trace(hat))}
 
 
+#: the random walk's acceptance the burn-in aims at: about 0.23-0.3 is optimal for a Gaussian target in d = 8
+TARGET_ACCEPTANCE = 0.3
+
+
+def chain_diagnostics(samples) -> dict:
+    """Each coordinate's R-hat (Gelman-Rubin, over the chains) and effective sample size (the chains' mean
+    autocorrelation summed to its first negative value) of ``samples``, shape (rounds, chains, d)."""
+    X = np.asarray(samples, dtype=float)
+    n, m, d = X.shape
+    mean = X.mean(axis=0)
+    W = X.var(axis=0, ddof=1).mean(axis=0)
+    B = n * mean.var(axis=0, ddof=1)
+    rhat = np.sqrt(((n - 1) / n * W + B / n) / np.maximum(W, 1e-300))
+    ess = []
+    for j in range(d):
+        y = X[:, :, j] - mean[:, j]
+        acf = np.array([np.mean(y[: n - t] * y[t:]) for t in range(n)]) / max(np.mean(y * y), 1e-300)
+        neg = np.flatnonzero(acf[1:] < 0)
+        tau = 1.0 + 2.0 * acf[1: 1 + (neg[0] if neg.size else n - 1)].sum()
+        ess.append(n * m / max(tau, 1.0))
+    return {"r_hat": rhat.tolist(), "ess": ess}
+
+
 def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, seed: int = 1, burn_in: int = 8,
               progress: bool = True) -> dict:
     """Random-walk Metropolis, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
     round proposes one Gaussian step per chain (covariance ``scale^2 cov``), all evaluated as one batch and
     logged, and accepts each with probability ``min(1, p(y) / p(x))``, ``p = exp(-loss)`` inside the box and 0
     outside it (a step out is rejected unevaluated). The first ``burn_in`` rounds are burn-in, where the scale
-    adapts to an acceptance of 20-40 % (from 2.38 / sqrt(d), halved or grown by half per round); the states after
+    adapts towards an acceptance of :data:`TARGET_ACCEPTANCE` (from 2.38 / sqrt(d), a Robbins-Monro step on its
+    log per round: ``exp(3 (rate - target) / sqrt(k + 1))``); the states after
     it, at a fixed scale, are the posterior. The burn-in does not grow with ``proposals``, so a longer run repeats
-    a shorter one's rounds (from the log) and extends its chains.
+    a shorter one's rounds (from the log) and extends its chains. Recorded beside the acceptance: each parameter's
+    R-hat over the chains and its effective sample size (:func:`chain_diagnostics`).
 
     Why not independence sampling from the Laplace picture: the loss is not quadratic at its scale. AM RESO's loop
     saturates over much of the Laplace ellipsoid (the loss jumps by 100 and more), so a proposal drawn from it
@@ -656,8 +713,7 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
                 states[c] = row
                 moved += 1
         if k < burn:  # adapt, then hold: the kept rounds are a Markov chain at one scale
-            rate = moved / chains
-            scale *= 0.5 if rate < 0.2 else 1.5 if rate > 0.4 else 1.0
+            scale *= math.exp(3.0 * (moved / chains - TARGET_ACCEPTANCE) / math.sqrt(k + 1))
         else:
             kept += states
             accepted += moved
@@ -668,10 +724,13 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
     if bar is not None:
         bar.close()
     distinct = len({tuple(r["x"]) for r in kept})
+    diag = chain_diagnostics(np.array([r["x"] for r in kept]).reshape(-1, chains, d))
     return {"method": f"random-walk Metropolis, {chains} chains from the optimum, Gaussian steps on the Laplace "
                       f"covariance x {scale:.3g}^2 (adapted in {burn} burn-in rounds of {rounds})",
             "proposals": rounds * chains, "kept": len(kept), "outside_box": outside, "accepted": accepted,
-            "acceptance": accepted / max(tried, 1), "distinct": distinct, "chains": chains, "chain": kept}
+            "acceptance": accepted / max(tried, 1), "distinct": distinct, "chains": chains, "chain": kept,
+            "r_hat": dict(zip(problem.free, diag["r_hat"])), "ess": dict(zip(problem.free, diag["ess"])),
+            "best_loss": min(r["loss"] for r in kept)}
 
 
 # ---------------------------------------------------------------------------------------------- the file
@@ -718,7 +777,7 @@ def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict
                 if v:
                     cost_quantiles[f"{o} {c}"] = [float(np.quantile(v, q)) for q in (0.05, 0.5, 0.95)]
         out["posterior"] = {k: post[k] for k in ("method", "proposals", "kept", "outside_box", "accepted",
-                                                 "acceptance", "distinct")}
+                                                 "acceptance", "distinct", "r_hat", "ess", "best_loss")}
         # the kept states are round by round, chain after chain: each chain's share, and from their spread the
         # share's standard error (the chains are the independent replicates; states within one are correlated)
         per_chain = {c: np.array(h, dtype=float).reshape(-1, post["chains"]).mean(axis=0)

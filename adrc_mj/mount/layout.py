@@ -13,7 +13,7 @@ import numpy as np
 # Plant parameters, one row per simulation: period, substep, substeps, actuator limit, current-loop time constant,
 # computation delay, disturbance (amplitude, frequency, phase, the share that acts on the load), the azimuth and
 # elevation LuGre sets (on-flag, Fc, Fs - Fc, 1/vs, s0, s1, s2), encoder, elevation hold, reference, cost window,
-# divergence limit, the motors' inverse inertias; then the two-axis runs' columns: the reference table's address and
+# divergence limit; then the two-axis runs' columns: the reference table's address and
 # length (0: the sine reference), both axes under ADRC (the elevation's controller is row n + i), the elevation's
 # torque limit, J_az(el) = a + b sin^2 el + c sin el cos el of the model (el: the tube's tilt from zenith) and
 # whether the azimuth controller's J_hat follows it.
@@ -21,8 +21,8 @@ import numpy as np
  P_FA_ON, P_FA_FC, P_FA_DF, P_FA_IVS, P_FA_S0, P_FA_S1, P_FA_S2,
  P_FE_ON, P_FE_FC, P_FE_DF, P_FE_IVS, P_FE_S0, P_FE_S1, P_FE_S2,
  P_ENC_Q, P_ENC_SA, P_ENC_SK, P_ENC_NOISE, P_ENC_DELAY, P_EL_HOLD, P_EL_KP, P_EL_KD, P_EL_QREF,
- P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT, P_MINV_AZ, P_MINV_EL,
- P_REF_ADDR, P_REF_LEN, P_BOTH, P_LIM_EL, P_JAZ_A, P_JAZ_B, P_JAZ_C, P_JAZ_LIVE, NP) = range(48)
+ P_REF_A, P_REF_W, P_T_FROM, P_E_LIMIT,
+ P_REF_ADDR, P_REF_LEN, P_BOTH, P_LIM_EL, P_JAZ_A, P_JAZ_B, P_JAZ_C, P_JAZ_LIVE, NP) = range(46)
 # Plant state: time, period count, bristles, current loop and the command still held by the delay, encoder
 # readings, the period's torques (means over its substeps), the reference at the end of the period, true error,
 # motor and load azimuth, running costs, status, noise read index; the elevation's reference, true error and costs,
@@ -82,8 +82,8 @@ def plant_row(scn) -> np.ndarray:
            enc.quantum, enc.subdiv_amplitude, 2.0 * math.pi / enc.subdiv_period, enc.noise_std, float(enc.delay),
            float(hold.enabled), hold.kp, hold.kd, hold.q_ref,
            getattr(scn.reference, "amplitude", 0.0), getattr(scn.reference, "omega", 0.0), scn.t_from,
-           scn.divergence_limit, 0.0, 0.0,  # the motors' inverse inertias: the engine's, from its model
-           0.0, 0.0, float(scn.both_axes), mp.torque_limit_el, 0.0, 0.0, 0.0,  # the table and J_az: the engine's
+           scn.divergence_limit, 0.0, 0.0,  # the reference table: the engine's
+           float(scn.both_axes), mp.torque_limit_el, 0.0, 0.0, 0.0,  # J_az(el): the engine's, from its model
            float(scn.j_hat_az == "model")]
     return np.array(row, dtype=np.float64)
 
