@@ -1,4 +1,4 @@
-"""Table 3's replay against its physics step: every cell at ``mount.substeps`` = 1, 2, 4, 8 and 32 (a step of
+"""Table 3's replay against its physics step: every cell at ``mount.substeps`` = 1, 2, 4 and 8 (a step of
 Ts / n), for two noise seeds (AM RESO, a chaotic loop: at each of the disturbance's phases the identification
 averages over), and whether it is converged at the default.
 
@@ -6,7 +6,7 @@ A cell is converged at n where it is within 1 % of its value at 4 n, for every s
 steps and seeds scatter (a limit cycle at the torque limit, a marginal loop) has no converged value: it is shown as
 its range over the finer steps and the seeds, and said to be so.
 
-    python scripts/convergence.py [--scenario mount,mount-estimated] [--substeps 1,2,4,8,32] [--seeds 0,1]
+    python scripts/convergence.py [--scenario mount,mount-estimated] [--substeps 1,2,4,8] [--seeds 0,1]
                                   [--json FILE]
 """
 import argparse
@@ -54,7 +54,7 @@ def verdict(values: dict, n: int) -> str:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="mount,mount-estimated")
-    parser.add_argument("--substeps", default="1,2,4,8,32")
+    parser.add_argument("--substeps", default="1,2,4,8")
     parser.add_argument("--seeds", default="0,1")
     parser.add_argument("--json", default=None, help="also write the values as JSON")
     args = parser.parse_args()

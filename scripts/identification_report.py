@@ -34,23 +34,52 @@ def main():
     print("The two hypotheses of the 75 rad/s (loss = half the sum of squared residuals in units of their scatter; "
           "sigma_hat: the cells' scatter the residuals imply)\n")
     print("| hypothesis | loss | data | priors | sigma_hat | free mode [rad/s] | AM RESO peak [rad/s] | effective "
-          "parameters | posterior: proposals, kept, acceptance, distinct |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "parameters | search: global, local | posterior: proposals, kept, acceptance, distinct, max R-hat, "
+          "min effective size |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n, f in fits.items():
         post = f.get("posterior", {})
         peak = f["table3"]["am-reso"].get("spectrum_peak")
+        search = f["optimiser"]["search"]
+        glob = search.get("global") or {}
+        ended = (f"{glob.get('generations', 0)} generations, "
+                 f"{'converged' if glob.get('converged') else 'NOT converged'}"
+                 f"; {search['starts_at_best']} of {search['starts']} starts at the best, "
+                 f"{'converged' if search['converged'] else 'NOT converged'}")
+        diag = (f", {max(post['r_hat'].values()):.2f}, {min(post['ess'].values()):.0f}" if "r_hat" in post else "")
         print(f"| {label[n]} | {f['loss']:.2f} | {f['data_loss']:.2f} | {f['prior_loss']:.2f} | {f['sigma_hat']:.3f} "
-              f"| {f['unknowns']['mode']:.1f} | {peak:.1f} | {f['laplace']['effective_parameters']:.1f} | "
+              f"| {f['unknowns']['mode']:.1f} | {peak:.1f} | {f['laplace']['effective_parameters']:.1f} | {ended} | "
               f"{post.get('proposals', '-')}, {post.get('kept', '-')}, "
-              f"{100 * post.get('acceptance', math.nan):.0f} %, {post.get('distinct', '-')} |"
+              f"{100 * post.get('acceptance', math.nan):.0f} %, {post.get('distinct', '-')}{diag} |"
               if peak is not None else f"| {label[n]} | {f['loss']:.2f} | ... | AM RESO did not finish |")
+    seeds = load(folder, "identified-seeds.json")
+    if seeds is not None:
+        print("\nThe search under other seeds (`scripts/search_seeds.py`: the same search, no posterior)\n")
+        print("| hypothesis | seed | loss | free mode [rad/s] | global stage | evaluations |")
+        print("|---|---|---|---|---|---|")
+        for r in seeds["searches"]:
+            print(f"| {r['hypothesis']} | {r['seed']} | {r['loss']:.2f} | {r['unknowns']['mode']:.1f} | "
+                  f"{r['global']['generations']} generations: {r['global']['stopped']} | {r['evaluations']} |")
     if len(fits) == 2:
         (na, a), (nb, b) = fits.items()
-        better = b["loss"] < a["loss"] - DECISION
-        print(f"\nmode-free's loss is {a['loss'] - b['loss']:+.2f} below mode-75's; it must be {DECISION:.2f} below "
-              f"(chi-square, one degree of freedom, 95 %) to be better beyond the data's scatter: "
-              f"{'it is' if better else 'it is not'}, so the default mount follows "
-              f"{'mode-free' if better else 'the card (mode-75)'}.")
+        nested = a["loss"] - 0.5 * a["residuals"]["prior mode"] ** 2
+        print(f"\nThe hypotheses are nested: mode-75's optimum, its mode's prior dropped, is a point of mode-free at "
+              f"loss {nested:.2f}; mode-free's search ended {'below' if b['loss'] <= nested else 'ABOVE'} it "
+              f"({b['loss']:.2f}){'' if b['loss'] <= nested else ': that search is not a global optimum'}.")
+        # each hypothesis at the lowest loss any of its searches found: the search is not shown to be global
+        searches = seeds["searches"] if seeds is not None else []
+        low = {h: min([f["loss"]] + [r["loss"] for r in searches if r["hypothesis"] == h])
+               for h, f in ((a["hypothesis"], a), (b["hypothesis"], b))}
+        la, lb = low[a["hypothesis"]], low[b["hypothesis"]]
+        better = lb < la - DECISION
+        spread = {h: max(r["loss"] for r in searches if r["hypothesis"] == h) - low[h]
+                  for h in low if any(r["hypothesis"] == h for r in searches)}
+        print(f"\nAt the lowest loss each hypothesis's searches found ({la:.2f} and {lb:.2f}), mode-free's is "
+              f"{la - lb:+.2f} below mode-75's; it must be {DECISION:.2f} below (chi-square, one degree of freedom, "
+              f"95 %) to be better beyond the data's scatter: {'it is' if better else 'it is not'}, so the default "
+              f"mount follows {'mode-free' if better else 'the card (mode-75)'}."
+              + (" The searches' own spread over seeds: " + ", ".join(f"{h} {v:.2f}" for h, v in spread.items())
+                 + "." if spread else ""))
 
     print("\nTable 3 under each (J_e in 1e-6 rad, J_u in N^2 m^2; the paper's beside)\n")
     print("| observer | paper J_e | " + " | ".join(f"{label[n]} J_e" for n in fits) + " | paper J_u | "

@@ -203,7 +203,7 @@ def test_agrees_with_mujoco_dcmotor_lugre(h, amp):
     """Independent cross-check: MuJoCo's dcmotor actuator with its built-in LuGre option
     (``lugre="s0 s1 Fc Fs vs"``, sigma_2 through the actuator ``damping``), passive (``input="none"``,
     ``motorconst="0 0"``: no electrical branch), driven through the same velocity profile (qvel imposed
-    before each mj_step).  At the mount's 0.5 ms step with speeds where explicit Euler diverges, MuJoCo 4's
+    before each mj_step).  At the mount's 1 ms step with speeds where explicit Euler diverges, MuJoCo 4's
     bristle update agrees with ours to round-off; the contract tested is "within 1 % of Fs"."""
     mujoco = pytest.importorskip("mujoco")
     xml = f"""

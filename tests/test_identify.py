@@ -222,8 +222,9 @@ def test_the_committed_fits_reproduce_their_own_residuals(name):
 def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     _, data = _committed(name)
     opt = data["optimiser"]
-    assert opt["search"]["converged"]
+    assert opt["search"]["converged"] and opt["search"]["global"]["converged"]
     post = data["posterior"]
+    assert set(post["r_hat"]) == set(post["ess"]) == set(data["free"]) and min(post["ess"].values()) > 0
     # a few hundred distinct states (269 of 640 kept under mode-75), at an acceptance a random walk keeps
     assert post["distinct"] >= 200 and 0.1 < post["acceptance"] < 0.6 and len(post["samples"]) == post["kept"]
     assert post["distinct"] <= post["accepted"] + 16 and post["outside_box"] < post["proposals"]
@@ -232,6 +233,19 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
         assert len(by_chain) == 16 and by_chain.mean() == pytest.approx(share, abs=1e-3)
         assert post["findings_se"][claim] == pytest.approx(by_chain.std(ddof=1) / 4, abs=1e-3)
     assert len(data["laplace"]["singular_values"]) == len(data["free"]) and data["sigma_hat"] > 0
+
+
+def test_the_seeds_file_holds_each_committed_fits_own_search():
+    """``scripts/search_seeds.py``'s file: its search of each hypothesis at the committed fit's seed ends where
+    the committed fit's search did (the same path, from its log), and every search is recorded as it ended."""
+    searches = json.loads(model_path("identified-seeds.json").read_text())["searches"]
+    for name in ("identified-mode-75.json", "identified-mode-free.json"):
+        _, data = _committed(name)
+        after = data["optimiser"]["command"].partition("--seed ")[2].split()
+        mine = [r for r in searches if r["hypothesis"] == data["hypothesis"] and r["seed"] == int(after[0] if after
+                                                                                                   else 0)]
+        assert len(mine) == 1 and mine[0]["loss"] == pytest.approx(data["loss"], rel=1e-12)
+    assert {r["hypothesis"] for r in searches} == set(HYPOTHESES) and all(r["global"]["stopped"] for r in searches)
 
 
 @pytest.mark.slow

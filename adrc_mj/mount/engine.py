@@ -10,12 +10,12 @@ engine writes them into ``qfrc_applied`` and the (lagged) motor torque into ``ct
 bristles take the same four stages by Cox and Matthews' exponential RK4 (their rate at the step's start, or at the
 end Euler predicts, whichever is larger, integrated exactly; the rest explicitly), so that the whole step is
 fourth order where the motion is smooth and bounded where the bristle is stiff (``a h >> 1``). The friction held at
-the step's midpoint, the engine's first scheme, was second order and set the physics step: 1.2 % off at 1 ms in a
-Table 3 cell (docs/mount.md, "The physics step"); every hinge is a scalar, so ``qpos`` integrates as ``qvel``
-does. Per control period it reads
-the encoder, runs each simulation's own observer ``x+ = Ad x + Bd [y, u]`` and eq. (3), and accumulates Table 3's
-costs; full traces are kept only when asked for. Each simulation runs on its own ``MjData`` and on one thread at a
-time, so a batch gives every simulation bit for bit what it gets alone, on any number of threads.
+the step's midpoint over MuJoCo's own RK4, the scheme before this one, was second order and set the physics step:
+1.2 % off at 1 ms in a Table 3 cell (docs/mount.md, "The physics step"). Every hinge is a scalar, so ``qpos``
+integrates as ``qvel`` does. Per control period it reads the encoder, runs each simulation's own observer
+``x+ = Ad x + Bd [y, u]`` and eq. (3), and accumulates Table 3's costs; full traces are kept only when asked for.
+Each simulation runs on its own ``MjData`` and on one thread at a time, so a batch gives every simulation bit for
+bit what it gets alone, on any number of threads.
 
 Threads: every job, ``run``'s chunk of :data:`CHUNK` periods of whole runs, ``step``'s one period (what the vector
 env calls, about 0.17 ms for 64 simulations) and a batched policy's step, is shared between the caller's thread and
