@@ -118,8 +118,8 @@ def rows(req: Request, progress=None):
 
 def _mount_rows(req: Request):
     """AM RESO at 450 is replayed at each of the disturbance's phases the identification averages over
-    (:data:`adrc_mj.mount.identify.PHASES`; unless the overrides set the phase): its loop is chaotic, its J_e
-    moving by up to 5 % with the phase, and its cell is their mean ± std."""
+    (:data:`adrc_mj.mount.identify.PHASES`; unless the overrides set the phase): the experiment's phase is unknown,
+    and where its loop is chaotic its J_e moves by up to 5 % with the phase; its cell is their mean ± std."""
     from adrc_mj.mount.identify import cell_overrides
     from adrc_mj.mount.replay import replay_many
 
@@ -153,7 +153,7 @@ def title(req: Request) -> list[str]:
     if req.mount:
         lines = [f"Table 3: the experiment replayed on the MuJoCo mount ({name}), costs over t >= 5 s; J_e and J_u "
                  f"as means over the window (the comparison), integrals beside; each cell: ours / paper "
-                 f"(difference); AM RESO: mean ± std over the disturbance's phase (its loop is chaotic)"]
+                 f"(difference); AM RESO: mean ± std over the disturbance's phase (its loop can be chaotic)"]
     elif req.expected:
         lines = [f"Table {req.number}: {name}, expected values in closed form; each cell: mean ± one-run std / paper "
                  f"(difference, paper's distance from the mean in one-run std)"]

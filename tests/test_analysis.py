@@ -75,8 +75,8 @@ def test_the_elevations_linear_loop_is_held_by_the_bristles_and_loses_its_flexib
     assert spectral_radius("eso3", 140.0, "sky", "sticking", axis="el") < 1.0
     ev = loop_eigenvalues("eso3", 140.0, "sky", "sliding", axis="el")
     worst = np.log(ev[np.argmax(np.abs(ev))]) / 1e-3
-    assert worst.real > 0 and abs(worst.imag) > 115.0  # 226 rad/s, growing at 7.8 /s
-    assert spectral_radius("am-eso3", 60.0, "sky", "sliding", axis="el") < 1.0  # the one that follows the slew best
+    assert worst.real > 0 and abs(worst.imag) > 115.0  # 229 rad/s, growing at 9.4 /s
+    assert spectral_radius("am-reso", 60.0, "sky", "sliding", axis="el") < 1.0  # the one that follows the slew best
     assert spectral_radius("kfeso5", 32.21, "sky", "sticking", axis="el") > 1.0  # lost even in the zenith band
     with pytest.raises(ValueError, match="axis='tilt'"):
         spectral_radius("eso3", 140.0, "sky", "sliding", axis="tilt")

@@ -23,7 +23,7 @@ The loss is half their sum of squares. The inertia the paper gives and four unkn
 are held at physical values (:data:`FIXED`, each with its reason). The mount's free (two-mass) mode has two
 readings (:data:`HYPOTHESES`): the card's and the paper's (the structure resonates near 75 rad/s), a prior of
 5 % around 75; or free, flat in 6-24 Hz. AM RESO's cells and spectrum are means over the disturbance's phase
-(:data:`PHASES`): its loop is chaotic.
+(:data:`PHASES`): its loop can be chaotic, and the experiment's phase is unknown.
 
 **The search.** CMA-ES from the priors' centres (a population a batch of replays on the compiled engine) to its
 convergence criterion, then ``least_squares`` (trust region reflective, bounded) to its tolerances from its best
@@ -63,8 +63,9 @@ FAIL = 10.0
 PROBES = (380.0, 600.0)
 PROBE_T = 8.0  # s: a destabilised loop shows within it; its J_e is over t >= 5 s, as at 450
 #: the disturbance's phases at which AM RESO at 450 is replayed, its cells and spectrum the mean over them: its loop
-#: is chaotic (a 1e-4 change of any parameter, or of the phase, moves its J_e by up to 5 %, every other cell by
-#: under 0.3 %), and the experiment's phase is unknown; four cut that jitter to about 2 %, a fifth of SIGMA
+#: can be chaotic (at the first fits a 1e-4 change of any parameter, or of the phase, moved its J_e by up to 5 %,
+#: every other cell by under 0.3 %; at the committed ones by under 0.2 %), and the experiment's phase is unknown;
+#: four cut that jitter to about 2 %, a fifth of SIGMA
 PHASES = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 PEAK_BAND = (70.0, 80.0)
 PEAK_SEARCH = (50.0, 110.0)
@@ -229,8 +230,8 @@ def findings(costs: dict) -> dict:
 
 
 def cell_overrides(observer: str, overrides: dict) -> list[dict]:
-    """The overrides of each replay of a Table 3 cell: AM RESO's loop is chaotic, so its cell is replayed once per
-    phase of the disturbance in :data:`PHASES` (unless ``overrides`` set the phase), every other cell once."""
+    """The overrides of each replay of a Table 3 cell: AM RESO's loop can be chaotic, so its cell is replayed once
+    per phase of the disturbance in :data:`PHASES` (unless ``overrides`` set the phase), every other cell once."""
     if observer != "am-reso" or "mount.disturbance.phase" in overrides:
         return [dict(overrides)]
     return [{**overrides, "mount.disturbance.phase": p} for p in PHASES]
@@ -514,10 +515,12 @@ def identify(problem: Problem, generations: int = 20, population: int = 16, star
     ``start`` (a fitted vector) replaces the global stage: a local refit from there. A search whose replays would
     run past the time limit is refused before it starts.
 
-    Why CMA-ES: the landscape is rough on every scale where AM RESO's loop is chaotic (a 1e-4 change moves its J_e
-    by up to 5 %) and it has several basins; 64 draws from the priors and three least-squares starts from the best
-    of them ended at losses 15.0 and 23.5 under two seeds. A population that adapts its spread averages over the
-    roughness; differential evolution (scipy's) needed more than 40 generations of 24 replay sets."""
+    Why CMA-ES: the landscape is rough on every scale where AM RESO's loop is chaotic (a 1e-4 change moved its J_e
+    by up to 5 % at the first fits) and it has several basins; 64 draws from the priors and three least-squares
+    starts from the best of them ended at losses 15.0 and 23.5 under two seeds. A population that adapts its spread
+    averages over the roughness; differential evolution (scipy's) needed more than 40 generations of 24 replay
+    sets. Neither is a global optimiser here: CMA-ES too ends in other basins under other seeds
+    (``scripts/search_seeds.py``)."""
     import cma
     from scipy.optimize import least_squares
 
