@@ -142,6 +142,7 @@ def test_the_global_search_stops_at_its_own_criteria():
     spread = np.full(3, 0.5)
     assert _cma_stop([10.0, 9.0], spread) is None
     assert "spread" in _cma_stop([10.0, 9.0], np.full(3, 0.01))
+    assert _cma_stop([10.0, 9.0], np.array([0.01, 0.01, 0.5])) is None  # one parameter still spread wide
     flat = [10.0] + [5.0 - 0.01 * k for k in range(7)]
     assert "moved by less than" in _cma_stop(flat, spread)
     assert _cma_stop(flat[:-1] + [4.0], spread) is None  # still finding better
