@@ -538,6 +538,16 @@ def run():
     code = main()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, signal.SIG_IGN)
+    if code in (130, 143):
+        # interrupted, maybe while a C extension was importing: the interpreter's shutdown would run exit handlers
+        # that can call into Python without the GIL ("Fatal Python error: PyThreadState_Get", once on CI at 0.5 s
+        # into a plot); every output was already cleaned up on the way out of main, so nothing is left to shut down
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
     sys.exit(code)
 
 
