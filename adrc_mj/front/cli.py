@@ -508,11 +508,36 @@ class Terminated(KeyboardInterrupt):
     Ctrl-C: a partial output is removed, worker processes are stopped."""
 
 
+def _compiling() -> bool:
+    """Whether this thread is inside a numba compile (which holds numba's compiler lock)."""
+    lock = sys.modules.get("numba.core.compiler_lock")
+    return lock is not None and lock.global_compiler_lock.is_locked()
+
+
+def _resend_after_compile(signum, waiting: threading.Event) -> None:
+    """Send ``signum`` to the process again once the compile in flight has released numba's compiler lock: a
+    Ctrl-C raised inside it lands in an llvmlite ctypes callback, which swallows it and leaves LLVM to crash
+    (seen on CI: a segfault, and "Fatal Python error: PyThreadState_Get")."""
+    lock = sys.modules["numba.core.compiler_lock"].global_compiler_lock
+
+    def wait():
+        with lock:
+            pass
+        waiting.clear()
+        os.kill(os.getpid(), signum)
+    threading.Thread(target=wait, daemon=True, name="adrc_mj-interrupt").start()
+
+
 def main(argv=None):
     """The command line; returns the exit status: 0, 1 (a file), 2 (a bad request), 130 (Ctrl-C), 143 (SIGTERM)."""
-    signals = []
+    signals, waiting = [], threading.Event()  # waiting: a resend after the compile in flight is armed
 
     def interrupt(signum, frame):
+        if _compiling():  # an exception raised inside LLVM's callbacks crashes the process: after the compile
+            if not waiting.is_set():
+                waiting.set()
+                _resend_after_compile(signum, waiting)
+            return
         signals.append(signum)
         raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
