@@ -545,7 +545,7 @@ def identify(problem: Problem, generations: int = 20, population: int = 16, star
             "bounds": [problem.lower.tolist(), problem.upper.tolist()], "CMA_stds": spread.tolist(),
             "popsize": population, "seed": seed + 1, "verbose": -9, "verb_log": 0, "verb_disp": 0,
             "tolfun": 0, "tolfunhist": 0, "tolx": 0, "tolflatfitness": 10**9, "tolstagnation": 10**9})
-        bests, reason = [], f"the generation limit ({generations})"
+        bests, stop = [], None
         for g in range(generations):
             X = np.array(es.ask())
             rows = problem.evaluate(X)
@@ -556,11 +556,10 @@ def identify(problem: Problem, generations: int = 20, population: int = 16, star
                 bar.set_postfix(best=f"{bests[-1]:.4g}", evals=len(problem.visited))
             stop = _cma_stop(bests, es.result.stds / spread)
             if stop:
-                reason = stop
                 break
         glob = {"method": f"CMA-ES (pycma), population {population}", "generations": len(bests),
-                "evaluations": len(bests) * population, "stopped": reason, "converged": reason != (
-                    f"the generation limit ({generations})"), "best_by_generation": bests,
+                "evaluations": len(bests) * population, "stopped": stop or f"the generation limit ({generations})",
+                "converged": stop is not None, "best_by_generation": bests,
                 "final_spread": (es.result.stds / spread).tolist()}
         ranked = sorted(problem.visited.values(), key=lambda r: r["loss"])
         points = []
