@@ -43,8 +43,10 @@ def main():
         search = f["optimiser"]["search"]
         glob = search.get("global")
         local = 'converged' if search['converged'] else 'NOT converged'
-        ended = (f"{glob['generations']} generations, {'converged' if glob['converged'] else 'NOT converged'}; "
-                 f"{search['starts_at_best']} of {search['starts']} starts at the best, {local}" if glob else
+        stage = (f"the mode's profile at {len(glob['points'])} modes" if glob and "points" in glob else
+                 f"CMA-ES, {glob['generations']} generations" if glob else "")
+        ended = (f"{stage}, {'converged' if glob['converged'] else 'NOT converged'}; "
+                 f"{search['starts_at_best']} of {search['starts']} local runs at the best, {local}" if glob else
                  f"a local refit from {f['optimiser']['command'].partition('--start ')[2].split()[0]}, {local}")
         diag = (f", {max(post['r_hat'].values()):.2f}, {min(post['ess'].values()):.0f}" if "r_hat" in post else "")
         print(f"| {label[n]} | {f['loss']:.2f} | {f['data_loss']:.2f} | {f['prior_loss']:.2f} | {f['sigma_hat']:.3f} "
@@ -52,9 +54,18 @@ def main():
               f"{post.get('proposals', '-')}, {post.get('kept', '-')}, "
               f"{100 * post.get('acceptance', math.nan):.0f} %, {post.get('distinct', '-')}{diag} |"
               if peak is not None else f"| {label[n]} | {f['loss']:.2f} | ... | AM RESO did not finish |")
+    grids = {n: f["optimiser"]["search"]["global"]["points"] for n, f in fits.items()
+             if "points" in (f["optimiser"]["search"].get("global") or {})}
+    if grids:
+        print("\nThe search's global stage: the mode held at each value, the other unknowns fitted by least squares "
+              "from the priors' centres (loss; fail: AM RESO saturates or diverges, loss above 100)\n")
+        for n, points in grids.items():
+            print(f"* {label[n]}: " + ", ".join(f"{p['mode']:.1f} rad/s " + ("fail" if p["loss"] > 100 else
+                                                                           f"{p['loss']:.2f}") for p in points))
     seeds = load(folder, "identified-seeds.json")
     if seeds is not None:
-        print("\nThe search under other seeds (`scripts/search_seeds.py`: the same search, no posterior)\n")
+        print("\nCMA-ES, the alternative global stage, under seeds (`scripts/search_seeds.py`: `identify --global "
+              "cma`, no posterior)\n")
         print("| hypothesis | seed | loss | free mode [rad/s] | global stage | evaluations |")
         print("|---|---|---|---|---|---|")
         for r in seeds["searches"]:

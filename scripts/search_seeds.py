@@ -1,5 +1,6 @@
-"""Is the identification's search reproducible? The search alone (CMA-ES, then least squares; no posterior) under
-each hypothesis and each seed, the losses and unknowns it ends at side by side. Writes
+"""Does CMA-ES, the alternative global stage, find the basins? The search with CMA-ES (``identify --global cma``, then
+least squares; no posterior) under each hypothesis and each seed, the losses and unknowns it ends at side by side,
+to set beside the default search's (the mode's profile, which has no seed). Writes
 ``models/identified-seeds.json`` after each search (a crash loses at most the one in progress); with ``--logs``,
 each search resumes from (or reuses) ``adrc-mj identify``'s log of the same hypothesis and seed,
 ``DIR/HYPOTHESIS-seedS.log.jsonl``.
@@ -29,7 +30,7 @@ def main():
             start = time.perf_counter()
             log = Path(args.logs) / f"{hypothesis}-seed{seed}.log.jsonl" if args.logs else None
             problem = ident.Problem(hypothesis=hypothesis, log=log)
-            result = ident.identify(problem, seed=seed, progress=False)
+            result = ident.identify(problem, global_stage="cma", starts=2, seed=seed, progress=False)
             best = result["best"]
             values = problem.values(best["x"])
             glob = result["search"]["global"]

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from adrc_mj.core.paper import paper_row
-from adrc_mj.mount.identify import (FIXED, HYPOTHESES, PARAMETERS, ROUNDING, Problem, chain_diagnostics, findings,
-                                    identify, laplace, nominal, paper_targets, posterior, residual_names,
-                                    scenario_overrides, _cma_stop, _prediction_scores)
+from adrc_mj.mount.identify import (AT_BEST, FIXED, HYPOTHESES, PARAMETERS, ROUNDING, Problem, chain_diagnostics,
+                                    findings, identify, laplace, mode_grid, nominal, paper_targets, posterior,
+                                    refit_from_posterior, residual_names, scenario_overrides, _cma_stop,
+                                    _prediction_scores)
 from adrc_mj.mount.params import model_path
 from adrc_mj.mount.replay import replay_many
 from adrc_mj.mount.scenario import load_identified
@@ -86,6 +87,67 @@ def test_a_resumed_identification_gives_the_uninterrupted_result(tmp_path, kill_
     assert resumed["best"]["x"] == whole["best"]["x"] and resumed["best"]["loss"] == whole["best"]["loss"]
     with pytest.raises(ValueError, match="another identification"):
         Problem(fit=["eso3"], free=FREE, T=6.0, qualitative=False, targets=targets, log=log)
+
+
+def test_the_profile_spans_the_range_the_mode_s_prior_allows():
+    box = PARAMETERS["mode"]
+    flat = np.exp(mode_grid(Problem(hypothesis="mode-free"), 5))
+    assert flat[0] == pytest.approx(box.low) and flat[-1] == pytest.approx(box.high)
+    assert np.allclose(np.diff(np.log(flat)), math.log(box.high / box.low) / 4)  # evenly in log frequency
+    centre, width, _ = HYPOTHESES["mode-75"]
+    near = np.exp(mode_grid(Problem(hypothesis="mode-75"), 3))
+    assert np.allclose(near, centre * np.exp(np.array([-3, 0, 3]) * width))
+
+
+def test_the_profile_stage_holds_the_mode_at_each_value_and_refits_from_its_best(tmp_path):
+    """The global stage's points: each the mode held at its grid value and the others fitted from the priors'
+    centres; the joint search starts from the best of them, and a kill inside it resumes to the same result."""
+    kw = dict(fit=["eso3"], free=["mode", "friction_level"], T=6.0, qualitative=False, hypothesis="mode-free")
+    search = dict(grid=3, starts=2, polish_nfev=3, progress=False)
+    pb = Problem(**kw, log=tmp_path / "a.jsonl")
+    out = identify(pb, **search)
+    points = out["search"]["global"]["points"]
+    assert [p["mode"] for p in points] == pytest.approx(np.exp(mode_grid(pb, 3)).tolist())
+    for p, m in zip(points, mode_grid(pb, 3)):
+        assert p["x"][0] == m and p["start"][1] == pb.x0[1]  # held there; the others from the priors' centres
+        assert p["loss"] == pytest.approx(pb.evaluate([p["x"]])[0]["loss"])
+    best_points = sorted(points, key=lambda p: p["loss"])[:2]
+    assert [r["start"] for r in out["search"]["runs"]] == [p["x"] for p in best_points]
+    assert out["best"]["loss"] <= min(p["loss"] for p in points)
+    confined = identify(Problem(**{**kw, "hypothesis": "mode-75"}), generations=1, population=4, polish_nfev=1,
+                        progress=False)
+    assert confined["search"]["global"]["method"].startswith("CMA-ES")  # a prior on the mode: CMA-ES by default
+    with pytest.raises(ValueError, match="holds the mode, which is not fitted"):
+        identify(Problem(**{**kw, "free": ["friction_level"]}), global_stage="profile", **search)
+    with pytest.raises(ValueError, match="global_stage='grid' is not allowed"):
+        identify(pb, global_stage="grid", **search)
+    first = Problem(**kw, log=tmp_path / "b.jsonl")
+    calls = []
+
+    def interrupted(X, real=first.evaluate):
+        calls.append(1)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return real(X)
+
+    first.evaluate = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        identify(first, **search)
+    resumed = identify(Problem(**kw, log=tmp_path / "b.jsonl"), **search)
+    assert resumed["best"]["x"] == out["best"]["x"] and resumed["search"] == {**out["search"]}
+
+
+def test_a_lower_state_of_the_chains_is_refitted_from_and_the_fit_moves_there():
+    pb = Problem(**QUICK, targets=_synthetic_targets())
+    far = [PARAMETERS[n].to_fit(v) for n, v in zip(FREE, (0.2, 0.8))]
+    result = identify(pb, start=far, polish_nfev=1, progress=False)  # stopped short of the optimum
+    assert refit_from_posterior(pb, result, {"chain": [result["best"]]}) is result  # nothing lower: no refit
+    near = pb.evaluate([[PARAMETERS[n].to_fit(1.03 * TRUTH[n]) for n in FREE]])[0]
+    assert near["loss"] < result["best"]["loss"] - AT_BEST
+    out = refit_from_posterior(pb, result, {"chain": [result["best"], near]}, polish_nfev=3, progress=False)
+    last = out["search"]["runs"][-1]
+    assert last["start"] == near["x"] and "posterior" in last["from"] and out["search"]["starts"] == 2
+    assert out["best"]["loss"] <= last["loss"] <= near["loss"]
 
 
 def test_bad_problems_are_clear_errors(tmp_path):
@@ -235,7 +297,7 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     _, data = _committed(name)
     opt, glob = data["optimiser"], data["optimiser"]["search"]["global"]
     # a search from scratch records its global stage; a refit from --start has none, its local stage is the search
-    assert opt["search"]["converged"] and (glob["converged"] if glob else "--start" in opt["command"])
+    assert opt["search"]["converged"] and (glob["converged"] if glob else "--start" in opt["command"].split())
     post = data["posterior"]
     assert set(post["r_hat"]) == set(post["ess"]) == set(data["free"]) and min(post["ess"].values()) > 0
     # a few hundred distinct states (269 of 640 kept under mode-75), at an acceptance a random walk keeps
@@ -248,22 +310,22 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     assert len(data["laplace"]["singular_values"]) == len(data["free"]) and data["sigma_hat"] > 0
 
 
-def test_the_seeds_file_holds_each_committed_fits_own_search():
-    """``scripts/search_seeds.py``'s file: its search of each hypothesis at the committed fit's seed ends where
-    the committed fit's search did (the same path, from its log); a committed fit refitted from a ``--start``
-    ends below every search of its hypothesis (why it was refitted); every search is recorded as it ended."""
+def test_the_seeds_file_holds_cma_es_searches_and_the_committed_fits_end_at_or_below_them():
+    """``scripts/search_seeds.py``'s file: CMA-ES (``--global cma``) under each hypothesis and seed. mode-free's
+    committed fit, the profile's search from scratch, ends below every one of its hypothesis's (the reason the
+    profile is its global stage); a CMA-ES fit at or below its own seed's search (a refit from the posterior's
+    lowest state can only lower it); every search is recorded as it ended."""
     searches = json.loads(model_path("identified-seeds.json").read_text())["searches"]
     for name in ("identified-mode-75.json", "identified-mode-free.json"):
         _, data = _committed(name)
-        command = data["optimiser"]["command"]
-        if "--start" in command:
-            assert data["optimiser"]["search"]["global"] is None
-            assert all(data["loss"] < r["loss"] for r in searches if r["hypothesis"] == data["hypothesis"])
-            continue
-        after = command.partition("--seed ")[2].split()
-        mine = [r for r in searches if r["hypothesis"] == data["hypothesis"] and r["seed"] == int(after[0] if after
-                                                                                                   else 0)]
-        assert len(mine) == 1 and mine[0]["loss"] == pytest.approx(data["loss"], rel=1e-12)
+        command, glob = data["optimiser"]["command"], data["optimiser"]["search"]["global"]
+        assert glob is not None and "--start" not in command.split()  # a search from scratch
+        mine = [r for r in searches if r["hypothesis"] == data["hypothesis"]]
+        if "points" in glob:
+            assert data["hypothesis"] == "mode-free" and data["loss"] < min(r["loss"] for r in mine)
+        else:
+            own = [r for r in mine if r["seed"] == int(command.partition("--seed ")[2].split()[0])]
+            assert len(own) == 1 and data["loss"] <= own[0]["loss"] + 1e-9
     assert {r["hypothesis"] for r in searches} == set(HYPOTHESES) and all(r["global"]["stopped"] for r in searches)
 
 

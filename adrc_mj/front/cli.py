@@ -465,12 +465,18 @@ def cmd_identify(args):
         with contextlib.ExitStack() as stack:
             if args.backend != "local":  # locally the compiled engine threads over each batch by itself
                 stack.enter_context(parallel_backend(args.backend, args.address, args.jobs))
-            result = ident.identify(problem, generations=args.generations, population=args.population,
+            result = ident.identify(problem, global_stage=args.global_stage, grid=args.grid,
+                                    generations=args.generations, population=args.population,
                                     starts=args.starts, seed=args.seed,
                                     polish_nfev=args.jacobians, start=x_start, progress=not args.no_progress)
             lap = ident.laplace(problem, result["best"]["x"])
             post = ident.posterior(problem, result["best"]["x"], lap["covariance"], proposals=args.posterior,
                                    seed=args.seed + 1, progress=not args.no_progress) if args.posterior else None
+            if post is not None:
+                refit = ident.refit_from_posterior(problem, result, post, polish_nfev=args.jacobians,
+                                                   progress=not args.no_progress)
+                if refit is not result:
+                    result, lap = refit, ident.laplace(problem, refit["best"]["x"])
             out = ident.report(problem, result, lap, post)
     except KeyboardInterrupt:
         print(f"\nadrc-mj: interrupted; the evaluations so far are in {log}: the same command resumes",
@@ -728,16 +734,21 @@ def _main(argv):
                         "64 replays per task)")
     p.add_argument("--address", default=None, help="a running Dask scheduler or Ray head (default: start one here)")
     p.add_argument("--jobs", type=int, default=None, help="workers of a cluster started here (default: one per core)")
-    p.add_argument("--generations", type=int, default=20, help="the global search's (CMA-ES) generations at most")
+    p.add_argument("--global", dest="global_stage", default=None, choices=["profile", "cma"],
+                   help="the global stage: the mode's profile (the mode held at --grid values, the others fitted; "
+                        "the default where the mode is fitted) or CMA-ES from the priors' centres")
+    p.add_argument("--grid", type=int, default=5, help="the profile's modes, over the range the mode's prior allows")
+    p.add_argument("--generations", type=int, default=20, help="CMA-ES's generations at most (--global cma)")
     p.add_argument("--population", type=int, default=16, help="CMA-ES's population: one batch of replays")
-    p.add_argument("--starts", type=int, default=2, help="local searches, from the global search's best points")
+    p.add_argument("--starts", type=int, default=1,
+                   help="local searches, from the global stage's best points (the profile maps the basins: one)")
     p.add_argument("--jacobians", type=int, default=16, help="Jacobians each local search may take at most")
     p.add_argument("--posterior", type=int, default=768,
                    help="posterior proposals, 16 chains' worth per round (0: none)")
     p.add_argument("--rounding", type=int, default=None,
                    help="fit Table 3 with each cell moved within its printed rounding, by this seed's draw")
     p.add_argument("--start", default=None, help="an identification file: refit locally from its optimum")
-    p.add_argument("--seed", type=int, default=0, help="the seed of the global search and the posterior")
+    p.add_argument("--seed", type=int, default=0, help="the seed of CMA-ES (--global cma) and the posterior")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_identify)
 

@@ -25,10 +25,12 @@ readings (:data:`HYPOTHESES`): the card's and the paper's (the structure resonat
 5 % around 75; or free, flat in 6-24 Hz. AM RESO's cells and spectrum are means over the disturbance's phase
 (:data:`PHASES`): its loop can be chaotic, and the experiment's phase is unknown.
 
-**The search.** CMA-ES from the priors' centres (a population a batch of replays on the compiled engine) to its
-convergence criterion, then ``least_squares`` (trust region reflective, bounded) to its tolerances from its best
-points, its finite-difference Jacobian one batch; the best is the fit, and how many starts reach it says whether
-there is one basin. How each stage ended is recorded.
+**The search.** Under mode-free, a profile over the mode, which chooses the basin: the mode held at five values
+across its box, the other unknowns fitted there by least squares from the priors' centres (a batch of replays per
+Jacobian on the compiled engine); under mode-75, whose prior confines the mode, CMA-ES from the priors' centres.
+Then ``least_squares`` (trust region reflective, bounded) over every unknown to its tolerances from the global
+stage's best point; the best is the fit. After the posterior, a refit from its chains' lowest state where that is
+lower (:func:`refit_from_posterior`). How each stage ended is recorded.
 
 **The uncertainty.** The Gauss-Newton (Laplace) covariance at the optimum, the singular values of the Jacobian in
 prior units and the parameter combinations they belong to; and a sampled posterior by random-walk Metropolis,
@@ -468,12 +470,13 @@ class Problem:
         h = step * (self.upper - self.lower)
         return np.where(np.asarray(x) + h <= self.upper, h, -h)
 
-    def jacobian(self, x, step: float = 1e-2) -> np.ndarray:
-        """Finite differences, every column in one batch (:meth:`steps`)."""
+    def jacobian(self, x, step: float = 1e-2, columns=None) -> np.ndarray:
+        """Finite differences, every column (or those of the indices ``columns``) in one batch (:meth:`steps`)."""
         x = np.asarray(x, dtype=float)
         h = self.steps(x, step)
-        r = np.array([row["residuals"] for row in self.evaluate(np.vstack([x, x + np.diag(h)]))])
-        return (r[1:] - r[0]).T / h
+        cols = np.arange(len(x)) if columns is None else np.asarray(columns, dtype=int)
+        r = np.array([row["residuals"] for row in self.evaluate(np.vstack([x, x + np.diag(h)[cols]]))])
+        return (r[1:] - r[0]).T / h[cols]
 
 
 def _names(what: str, names, kind: str) -> list[str]:
@@ -509,41 +512,118 @@ def data_residuals(problem: Problem, residuals) -> list[float]:
 
 
 # ---------------------------------------------------------------------------------------------- the search
-def identify(problem: Problem, generations: int = 20, population: int = 16, starts: int = 2, seed: int = 0,
-             polish_nfev: int = 16, start=None, progress: bool = True) -> dict:
-    """The search. Global: CMA-ES (pycma) on the loss in the fitted coordinates, from the priors' centres with the
-    priors' widths as its first spread (a flat prior: a quarter of its box), ``population`` vectors a generation
-    evaluated as one batch, until its own criterion (:func:`_cma_stop`) or ``generations``. Local: least squares
-    (trust region reflective, bounded) to its tolerances from the best ``starts`` of its evaluations that lie apart
-    (5 % of the box), each at most ``polish_nfev`` Jacobians. The best is the fit, and how many starts reach it
-    (within 1 % of its loss, or :data:`AT_BEST`) says whether the search found one basin or several.
-    ``start`` (a fitted vector) replaces the global stage: a local refit from there. A search whose replays would
-    run past the time limit is refused before it starts.
+#: the global stage's profile: the mode held at this many values over the range its prior allows, the other unknowns
+#: refitted at each (its own spacing, 1.4x in frequency across mode-free's box, resolves the profile's basins:
+#: ``scripts/profile_mode.py`` found them 1.3-2x apart)
+GRID = 5
+#: under a prior on the mode, the profile spans its centre +- this many widths (within the box)
+GRID_WIDTHS = 3.0
 
-    Why CMA-ES: the landscape is rough on every scale where AM RESO's loop is chaotic (a 1e-4 change moved its J_e
-    by up to 5 % at the first fits) and it has several basins; 64 draws from the priors and three least-squares
-    starts from the best of them ended at losses 15.0 and 23.5 under two seeds. A population that adapts its spread
-    averages over the roughness; differential evolution (scipy's) needed more than 40 generations of 24 replay
-    sets. Neither is a global optimiser here: CMA-ES too ends in other basins under other seeds
-    (``scripts/search_seeds.py``)."""
+
+def mode_grid(problem: Problem, points: int = GRID) -> np.ndarray:
+    """The modes (fitted coordinate) the global stage holds: ``points`` evenly over the range the mode's prior
+    allows, its whole box where flat (mode-free), its centre +- :data:`GRID_WIDTHS` widths within the box under a
+    prior (mode-75)."""
+    k = problem.free.index("mode")
+    lo, hi = problem.lower[k], problem.upper[k]
+    centre, width = problem.prior[k]
+    if width is not None:
+        lo, hi = max(lo, centre - GRID_WIDTHS * width), min(hi, centre + GRID_WIDTHS * width)
+    return np.linspace(lo, hi, points)
+
+
+def identify(problem: Problem, global_stage: str | None = None, grid: int = GRID, generations: int = 20,
+             population: int = 16, starts: int = 1, seed: int = 0, polish_nfev: int = 16, start=None,
+             progress: bool = True) -> dict:
+    """The search. Global (``global_stage``): ``"profile"`` (the default where the mode is fitted with a flat prior,
+    mode-free) holds the mode at each of ``grid`` values (:func:`mode_grid`) and fits the other unknowns there by
+    least squares from the priors' centres; ``"cma"`` (the default otherwise: mode-75's prior confines the mode) is
+    CMA-ES (pycma) on the loss from the priors' centres, the priors' widths its first spread
+    (a flat prior: a quarter of its box), ``population`` vectors a generation as one batch, until its own criterion
+    (:func:`_cma_stop`) or ``generations``. Local: least squares over every unknown (trust region reflective,
+    bounded) to its tolerances from the best ``starts`` of the global stage's points (the profile's optima; CMA-ES's
+    evaluations that lie 5 % of the box apart), each at most ``polish_nfev`` Jacobians. The best is the fit, and
+    how many starts reach it (within 1 % of its loss, or :data:`AT_BEST`) says whether there was one basin or
+    several (one start by default: the profile maps the basins, and under mode-free a second start, from the
+    profile's next basin at 54 rad/s, ended at 12.80 after 13 Jacobians, the best start at 7.27). ``start`` (a
+    fitted vector) replaces the global stage: a local refit from there. A search whose replays would run past the
+    time limit is refused before it starts.
+
+    Why a profile over the mode: the mode chooses the basin. The loss has basins at about 40, 70 and 150 rad/s
+    under mode-free, and between them AM RESO saturates over most of the other unknowns' range (the loss is 100 and
+    more), so a search that moves the mode with the others does not cross: CMA-ES from the priors' centres ended
+    in the lower basins under three seeds (``scripts/search_seeds.py``), having drawn 2-4 of its 400-470 vectors
+    above 120 rad/s; the profile reaches the 150 rad/s basin from the priors' centres. Why CMA-ES under a prior on
+    the mode: mode-75's confines it to 65-87 rad/s, where the other unknowns decide, and from the priors' centres
+    AM RESO saturates at every profile point from 69.6 rad/s up: the profile's search ended at 17.58 against
+    CMA-ES's 16.32-17.17 under three seeds."""
     import cma
     from scipy.optimize import least_squares
 
+    n = len(problem.free)
+    if global_stage is None:  # the profile where the mode's range spans basins: its prior flat over the box
+        global_stage = ("profile" if "mode" in problem.free and problem.prior[problem.free.index("mode")][1] is None
+                        else "cma")
+    if global_stage not in ("profile", "cma"):
+        raise ValueError(f"global_stage={global_stage!r} is not allowed: 'profile' or 'cma'")
+    if global_stage == "profile" and "mode" not in problem.free:
+        raise ValueError("the global stage 'profile' holds the mode, which is not fitted (--free): use 'cma'")
+    grid = check_number("grid", grid, 2, integer=True)
     generations = check_number("generations", generations, 1, integer=True)
     population = check_number("population", population, 4, integer=True)
     starts = check_number("starts", starts, 1, integer=True)
     polish_nfev = check_number("polish_nfev", polish_nfev, 1, integer=True)
-    n = len(problem.free)
-    evaluations = (generations * population if start is None else 0) + starts * polish_nfev * (n + 1)
+    glob_evaluations = 0 if start is not None else (grid * polish_nfev * n if global_stage == "profile" else
+                                                    generations * population)
+    evaluations = glob_evaluations + starts * polish_nfev * (n + 1)
     periods = _periods(problem)
-    check_time(f"identify with {generations} generations of {population} and {starts} start(s) of up to "
-               f"{polish_nfev} Jacobians each (about {evaluations:,} evaluations of {periods:,} control periods)",
-               evaluations * periods, SECONDS_PER_PERIOD)
+    stage = f"a profile of {grid} modes" if global_stage == "profile" else f"{generations} generations of {population}"
+    check_time(f"identify with {stage} and {starts} start(s) of up to {polish_nfev} Jacobians each (about "
+               f"{evaluations:,} evaluations of {periods:,} control periods)", evaluations * periods,
+               SECONDS_PER_PERIOD)
     t0 = time.perf_counter()
-    bar = _bar(progress, (0 if start is not None else generations) + starts * polish_nfev, "identify")
+    jacobians = (0 if start is not None else grid * polish_nfev if global_stage == "profile" else generations)
+    bar = _bar(progress, jacobians + starts * polish_nfev, "identify")
+    width = problem.upper - problem.lower
+
+    def local(x_start, columns) -> dict:
+        """Least squares over the coordinates ``columns`` from ``x_start``, the others held."""
+        cols = np.asarray(columns, dtype=int)
+
+        def full(z):
+            x = np.array(x_start, dtype=float)
+            x[cols] = z
+            return x
+
+        def jac(z):
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(best=f"{min(r['loss'] for r in problem.visited.values()):.4g}",
+                                evals=len(problem.visited))
+            return problem.jacobian(full(z), columns=cols)
+
+        ls = least_squares(lambda z: problem.residuals(full(z)), np.asarray(x_start, dtype=float)[cols], jac=jac,
+                           bounds=(problem.lower[cols], problem.upper[cols]), method="trf", x_scale=width[cols],
+                           max_nfev=polish_nfev, xtol=1e-3, ftol=1e-3, gtol=1e-4)
+        return {"start": np.asarray(x_start).tolist(), "x": full(ls.x).tolist(), "loss": float(ls.cost),
+                "status": int(ls.status), "message": str(ls.message), "converged": ls.status > 0,
+                "nfev": int(ls.nfev), "njev": int(ls.njev),
+                "gradient_norm": float(np.linalg.norm(ls.grad * width[cols])), "optimality": float(ls.optimality)}
+
     glob = None
     if start is not None:
         points = [np.clip(np.asarray(start, dtype=float), problem.lower, problem.upper)]
+    elif global_stage == "profile":
+        k = problem.free.index("mode")
+        profile = []
+        for m in mode_grid(problem, grid):
+            x = problem.x0.copy()
+            x[k] = m
+            profile.append({"mode": PARAMETERS["mode"].from_fit(m), **local(x, [j for j in range(n) if j != k])})
+        glob = {"method": f"the mode's profile: held at {grid} values, the other unknowns by least squares from "
+                          f"the priors' centres", "points": profile, "evaluations": len(problem.visited),
+                "converged": all(p["converged"] for p in profile)}
+        points = [np.array(p["x"]) for p in sorted(profile, key=lambda p: p["loss"])[:starts]]
     else:
         spread = problem.widths()
         es = cma.CMAEvolutionStrategy(problem.x0.tolist(), 1.0, {
@@ -570,41 +650,47 @@ def identify(problem: Problem, generations: int = 20, population: int = 16, star
         points = []
         for row in ranked:
             x = np.array(row["x"])
-            if all(np.max(np.abs(x - p) / (problem.upper - problem.lower)) > 0.05 for p in points):
+            if all(np.max(np.abs(x - p) / width) > 0.05 for p in points):
                 points.append(x)
             if len(points) == starts:
                 break
 
-    def jac(x):
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(best=f"{min(r['loss'] for r in problem.visited.values()):.4g}",
-                            evals=len(problem.visited))
-        return problem.jacobian(x)
-
-    searches = []
-    for x_start in points:
-        ls = least_squares(problem.residuals, x_start, jac=jac, bounds=(problem.lower, problem.upper),
-                           method="trf", x_scale=problem.upper - problem.lower, max_nfev=polish_nfev, xtol=1e-3,
-                           ftol=1e-3, gtol=1e-4)
-        searches.append({"start": np.asarray(x_start).tolist(), "x": ls.x.tolist(), "loss": float(ls.cost),
-                         "status": int(ls.status), "message": str(ls.message), "converged": ls.status > 0,
-                         "nfev": int(ls.nfev), "njev": int(ls.njev),
-                         "gradient_norm": float(np.linalg.norm(ls.grad * (problem.upper - problem.lower))),
-                         "optimality": float(ls.optimality)})
+    searches = [local(x, range(n)) for x in points]
     if bar is not None:
         bar.close()
-    best = min(problem.visited.values(), key=lambda r: r["loss"])
-    lead = min(searches, key=lambda r: r["loss"])
-    return {"best": best,
+    return {"best": min(problem.visited.values(), key=lambda r: r["loss"]),
             "search": {"method": ("least_squares (trf) from the given start" if glob is None else
-                                  f"{glob['method']}, then least_squares (trf) from its best {len(searches)}"),
-                       "global": glob, "starts": len(searches), "converged": lead["converged"],
-                       "starts_at_best": sum(r["loss"] <= lead["loss"] + max(0.01 * lead["loss"], AT_BEST)
-                                             for r in searches),
-                       "runs": searches},
+                                  f"{glob['method']}; then least_squares (trf) over every unknown from its best "
+                                  f"{len(searches)}"),
+                       "global": glob, **_runs_summary(searches)},
             "evaluations": len(problem.visited), "simulated": problem.evaluations,
             "wall_s": time.perf_counter() - t0}
+
+
+def _runs_summary(runs: list[dict]) -> dict:
+    """The local runs, how many there were, whether the best converged and how many reached it (within 1 % of its
+    loss, or :data:`AT_BEST`)."""
+    lead = min(runs, key=lambda r: r["loss"])
+    return {"starts": len(runs), "converged": lead["converged"], "runs": runs,
+            "starts_at_best": sum(r["loss"] <= lead["loss"] + max(0.01 * lead["loss"], AT_BEST) for r in runs)}
+
+
+def refit_from_posterior(problem: Problem, result: dict, post: dict, polish_nfev: int = 16,
+                         progress: bool = True) -> dict:
+    """``result`` (:func:`identify`'s), with a local refit from the posterior chains' lowest state where that is
+    below the search's best by more than :data:`AT_BEST`: least squares stops on its step tolerance where AM RESO's
+    chaotic cell makes the loss rough, and the chains, whose steps cross that roughness, can find lower ground. The
+    refit is the search's last run; the best is the lowest evaluation of every stage."""
+    low = min(post["chain"], key=lambda r: r["loss"])
+    if low["loss"] >= result["best"]["loss"] - AT_BEST:
+        return result
+    again = identify(problem, start=low["x"], starts=1, polish_nfev=polish_nfev, progress=progress)
+    runs = result["search"]["runs"] + [{**again["search"]["runs"][0], "from": "the posterior chains' lowest state"}]
+    search = {**result["search"], "method": f"{result['search']['method']}; then least_squares (trf) from the "
+                                            f"posterior chains' lowest state", **_runs_summary(runs)}
+    return {**result, "best": min(problem.visited.values(), key=lambda r: r["loss"]), "search": search,
+            "evaluations": len(problem.visited), "simulated": problem.evaluations,
+            "wall_s": result["wall_s"] + again["wall_s"]}
 
 
 #: CMA-ES has converged when its spread is this share of the priors' in every coordinate, or its best loss moved by
