@@ -106,10 +106,11 @@ def test_bad_mount_parameters_are_clear_errors():
 
 @pytest.mark.parametrize("scenario", ["mount", "mount-estimated"])
 def test_table3_is_converged_in_the_physics_step(scenario):
-    """Every Table 3 cell at the default step (Ts / mount.substeps) is within 1 % of its value at a 4x finer step,
-    but AM RESO's: a limit cycle at the torque limit on the estimated mount, a chaotic loop on the identified one
-    (a 1e-4 change moves its J_e by up to 5 %). Its value is a distribution over the disturbance's phase, and the
-    two steps' distributions agree: their means within three standard errors (docs/mount.md)."""
+    """Every Table 3 cell at the default step (Ts / mount.substeps) is within 1 % of its value at a 4x finer step.
+    AM RESO's is the mean over the disturbance's phase: a limit cycle at the torque limit on the estimated mount
+    (its spread over steps is scripts/convergence.py's to show); on the identified one, within 1 % too, or, where
+    its loop is chaotic (as at an earlier fit: a 1e-4 change moved one phase's J_e by 7-23 %), the two steps'
+    distributions agree: their means within three standard errors (docs/mount.md)."""
     from adrc_mj.mount.identify import PHASES
     n = MountParams().substeps
     runs = [{"observer": o, "omega_o": paper_omega(o, "mount"), "overrides": {"mount.substeps": k}}
@@ -126,7 +127,7 @@ def test_table3_is_converged_in_the_physics_step(scenario):
     for cost in ("J_e", "J_u"):
         a, b = (np.array([r.costs[cost] for r in rs]) for rs in (coarse, fine))
         error = np.sqrt((a.var(ddof=1) + b.var(ddof=1)) / len(PHASES))
-        assert abs(a.mean() - b.mean()) <= 3 * error + 0.002 * b.mean(), (cost, a, b)
+        assert abs(a.mean() - b.mean()) <= max(0.01 * b.mean(), 3 * error), (cost, a, b)
 
 
 def test_table3_gives_am_reso_as_its_mean_over_the_disturbance_phase():

@@ -65,9 +65,9 @@ FAIL = 10.0
 PROBES = (380.0, 600.0)
 PROBE_T = 8.0  # s: a destabilised loop shows within it; its J_e is over t >= 5 s, as at 450
 #: the disturbance's phases at which AM RESO at 450 is replayed, its cells and spectrum the mean over them: its loop
-#: can be chaotic (at the committed mode-free fit, its limit cycle at 77.9 rad/s, a 1e-4 change of any parameter
-#: or of the phase moves one phase's J_e by 7-23 %, the four phases' mean by 0.3-8 %; every other cell by under
-#: 0.3 %), and the experiment's phase is unknown; the mean over four cuts that jitter to about half of SIGMA
+#: can be chaotic (at an earlier mode-free fit, 149 rad/s, a 1e-4 change of any parameter or of the phase moved one
+#: phase's J_e by 7-23 %, the four phases' mean by 0.3-8 %; at the committed one, 141 rad/s, by at most 0.4 % and
+#: 0.14 %), and the experiment's phase is unknown; the mean over four cuts that jitter to about half of SIGMA
 PHASES = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 PEAK_BAND = (70.0, 80.0)
 PEAK_SEARCH = (50.0, 110.0)
@@ -549,11 +549,11 @@ def identify(problem: Problem, global_stage: str | None = None, grid: int = GRID
     fitted vector) replaces the global stage: a local refit from there. A search whose replays would run past the
     time limit is refused before it starts.
 
-    Why a profile over the mode: the mode chooses the basin. The loss has basins at about 40, 70 and 150 rad/s
+    Why a profile over the mode: the mode chooses the basin. The loss has basins at about 40, 70 and 140 rad/s
     under mode-free, and between them AM RESO saturates over most of the other unknowns' range (the loss is 100 and
     more), so a search that moves the mode with the others does not cross: CMA-ES from the priors' centres ended
     in the lower basins under three seeds (``scripts/search_seeds.py``), having drawn 2-4 of its 400-470 vectors
-    above 120 rad/s; the profile reaches the 150 rad/s basin from the priors' centres. Why CMA-ES under a prior on
+    above 120 rad/s; the profile reaches the 140 rad/s basin from the priors' centres. Why CMA-ES under a prior on
     the mode: mode-75's confines it to 65-87 rad/s, where the other unknowns decide, and from the priors' centres
     AM RESO saturates at every profile point from 69.6 rad/s up: the profile's search ended at 17.58 against
     CMA-ES's 16.32-17.17 under three seeds."""
