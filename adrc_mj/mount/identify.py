@@ -679,8 +679,8 @@ def refit_from_posterior(problem: Problem, result: dict, post: dict, polish_nfev
                          progress: bool = True) -> dict:
     """``result`` (:func:`identify`'s), with a local refit from the posterior chains' lowest state where that is
     below the search's best by more than :data:`AT_BEST`: least squares stops on its step tolerance where AM RESO's
-    chaotic cell makes the loss rough, and the chains, whose steps cross that roughness, can find lower ground. The
-    refit is the search's last run; the best is the lowest evaluation of every stage."""
+    cell (chaotic at some fits) makes the loss rough, and the chains, whose steps cross that roughness, can find
+    lower ground. The refit is the search's last run; the best is the lowest evaluation of every stage."""
     low = min(post["chain"], key=lambda r: r["loss"])
     if low["loss"] >= result["best"]["loss"] - AT_BEST:
         return result
