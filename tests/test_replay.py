@@ -52,9 +52,9 @@ def test_identified_mount_has_the_findings_its_file_records(table3, fit):
 
 def test_j_u_is_the_friction_the_motor_overcomes(table3):
     # why no observer reaches the paper's 4.77 for AM RESO: J_u is the mean square of the friction torque along
-    # the common reference, within 2.1 % whatever the observer (AM RESO's 77.9 rad/s limit cycle adds 2.0 %,
-    # AM ESO n=5's oscillation 1.7 %), so the observers' J_u spread by under half the paper's 52 % (the finding
-    # identify records)
+    # the common reference, within 2.1 % whatever the observer (AM RESO's 78 rad/s oscillation adds 1.3 % at the
+    # committed fit, 2.0 % at an earlier one; AM ESO n=5's 1.1 %), so the observers' J_u spread by under half the
+    # paper's 52 % (the finding identify records)
     for r in table3.values():
         k = r.t > 5.0
         assert r.costs["J_u"] == pytest.approx(np.mean(r.tau_friction[k] ** 2), rel=0.021)
