@@ -192,10 +192,23 @@ def test_the_posterior_sampler_draws_a_known_density():
     mean, cov = np.array([1.0, -2.0]), np.array([[0.04, 0.018], [0.018, 0.09]])
     post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=6000, seed=3, progress=False)
     chain = np.array([r["x"] for r in post["chain"]])
-    assert 0.22 < post["acceptance"] < 0.38 and post["distinct"] <= post["accepted"] + 16  # the target's 0.3
+    assert 0.2 < post["acceptance"] < 0.5 and post["distinct"] <= post["accepted"] + 16
     assert post["kept"] == len(post["chain"]) == 16 * (6000 // 16 - 8)
     assert np.allclose(chain.mean(axis=0), mean, atol=0.03)
     assert np.allclose(np.cov(chain.T), cov, rtol=0.2, atol=0.004)
+
+
+def test_the_posterior_sampler_takes_the_shape_of_a_ridge_the_given_covariance_misses():
+    # the given covariance knows only the ridge's width (0.01), not its length (1) along the diagonal: a random walk
+    # of that covariance needs ~100^2 rounds to cross the ridge; the differential-evolution steps grow with the
+    # chains' own spread along it
+    R = np.array([[1.0, 1.0], [-1.0, 1.0]]) / np.sqrt(2.0)
+    ridge = R @ np.diag([1.0, 1e-4]) @ R.T
+    post = posterior(_Gaussian(np.zeros(2), ridge), np.zeros(2), 1e-4 * np.eye(2), proposals=3200, seed=1,
+                     progress=False)
+    chain = np.array([r["x"] for r in post["chain"]])
+    assert (chain @ R[:, 0]).var() > 0.6 and 0.7 < (chain @ R[:, 1]).var() / 1e-4 < 1.4
+    assert max(post["r_hat"].values()) < 1.1 and "DE-MCz" in post["method"]
 
 
 def test_the_chain_diagnostics_tell_mixed_chains_from_stuck_and_correlated_ones():

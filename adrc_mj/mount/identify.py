@@ -743,6 +743,12 @@ def laplace(problem: Problem, x) -> dict:
 
 #: the random walk's acceptance the burn-in aims at: about 0.23-0.3 is optimal for a Gaussian target in d = 8
 TARGET_ACCEPTANCE = 0.3
+#: after the burn-in, one round in this many proposes the full difference of two archived states (gamma = 1), a
+#: jump between basins; the others gamma = 2.38 / sqrt(2 d), the optimal scale for a Gaussian (ter Braak 2006)
+JUMP_EVERY = 10
+#: the jitter of a differential-evolution step, in units of the burn-in's random-walk step: it keeps the chain
+#: irreducible where the archive's differences span less than every direction
+JITTER = 0.01
 
 
 def chain_diagnostics(samples) -> dict:
@@ -775,14 +781,21 @@ def check_posterior(problem: Problem, proposals: int) -> None:
 
 def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, seed: int = 1, burn_in: int = 8,
               progress: bool = True) -> dict:
-    """Random-walk Metropolis, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
-    round proposes one Gaussian step per chain (covariance ``scale^2 cov``), all evaluated as one batch and
-    logged, and accepts each with probability ``min(1, p(y) / p(x))``, ``p = exp(-loss)`` inside the box and 0
-    outside it (a step out is rejected unevaluated). The first ``burn_in`` rounds are burn-in, where the scale
-    adapts towards an acceptance of :data:`TARGET_ACCEPTANCE` (from 2.38 / sqrt(d), a Robbins-Monro step on its
-    log per round: ``exp(3 (rate - target) / sqrt(k + 1))``); the states after
-    it, at a fixed scale, are the posterior. The burn-in does not grow with ``proposals``, so a longer run repeats
-    a shorter one's rounds (from the log) and extends its chains. Recorded beside the acceptance: each parameter's
+    """Markov chain Monte Carlo, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
+    round proposes one step per chain, all evaluated as one batch and logged, and accepts each with probability
+    ``min(1, p(y) / p(x))``, ``p = exp(-loss)`` inside the box and 0 outside it (a step out is rejected unevaluated).
+
+    The first ``burn_in`` rounds are a random walk, Gaussian steps of covariance ``scale^2 cov``, whose scale adapts
+    towards an acceptance of :data:`TARGET_ACCEPTANCE` (from 2.38 / sqrt(d), a Robbins-Monro step on its log per
+    round: ``exp(3 (rate - target) / sqrt(k + 1))``). After it, differential-evolution steps from an archive
+    (DE-MCz, ter Braak & Vrugt 2008, Stat. Comput. 18: 435): ``x + gamma (z1 - z2) + e``, ``z1, z2`` two states
+    drawn from every chain's past (the archive grows by the chains' states each round), ``gamma`` as
+    :data:`JUMP_EVERY` says, ``e`` a random-walk step times :data:`JITTER`. The steps take the shape of the
+    chains' own spread, so they follow a ridge narrower than the Laplace picture (measured: the random walk
+    adapted to 0.12-0.18 of the Laplace covariance's scale, far below the 0.84 a Gaussian of that covariance would
+    take). The states after the burn-in are the posterior; the archive holds the past only, so a step's proposal
+    is symmetric given it. Nothing depends on ``proposals`` but the number of rounds, so a longer run repeats a
+    shorter one's rounds (from the log) and extends its chains. Recorded beside the acceptance: each parameter's
     R-hat over the chains and its effective sample size (:func:`chain_diagnostics`).
 
     Why not independence sampling from the Laplace picture: the loss is not quadratic at its scale. AM RESO's loop
@@ -798,11 +811,19 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
     chol = np.linalg.cholesky(np.asarray(cov) + 1e-12 * np.eye(d))
     rng = np.random.default_rng(seed)
     states = [problem.evaluate(x)[0]] * chains
+    archive = [x] * chains
     scale = 2.38 / math.sqrt(d)
     kept, accepted, outside, tried = [], 0, 0, 0
     bar = _bar(progress, rounds, "posterior")
     for k in range(rounds):
-        steps = np.array([s["x"] for s in states]) + scale * rng.standard_normal((chains, d)) @ chol.T
+        here = np.array([s["x"] for s in states])
+        walk = scale * rng.standard_normal((chains, d)) @ chol.T
+        if k < burn:
+            steps = here + walk
+        else:
+            z = np.asarray(archive)[np.array([rng.choice(len(archive), 2, replace=False) for _ in range(chains)])]
+            gamma = 1.0 if (k - burn) % JUMP_EVERY == JUMP_EVERY - 1 else 2.38 / math.sqrt(2 * d)
+            steps = here + gamma * (z[:, 0] - z[:, 1]) + JITTER * walk
         inside = np.all((steps >= problem.lower) & (steps <= problem.upper), axis=1)
         rows = iter(problem.evaluate(steps[inside]) if inside.any() else [])
         u = rng.uniform(size=chains)
@@ -814,7 +835,8 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
             if math.log(u[c]) < states[c]["loss"] - row["loss"]:
                 states[c] = row
                 moved += 1
-        if k < burn:  # adapt, then hold: the kept rounds are a Markov chain at one scale
+        archive += [s["x"] for s in states]
+        if k < burn:  # adapt, then hold: the kept rounds are a Markov chain given the archive
             scale *= math.exp(3.0 * (moved / chains - TARGET_ACCEPTANCE) / math.sqrt(k + 1))
         else:
             kept += states
@@ -827,8 +849,9 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
         bar.close()
     distinct = len({tuple(r["x"]) for r in kept})
     diag = chain_diagnostics(np.array([r["x"] for r in kept]).reshape(-1, chains, d))
-    return {"method": f"random-walk Metropolis, {chains} chains from the optimum, Gaussian steps on the Laplace "
-                      f"covariance x {scale:.3g}^2 (adapted in {burn} burn-in rounds of {rounds})",
+    return {"method": f"{chains} chains from the optimum: {burn} burn-in rounds of a random walk on the Laplace "
+                      f"covariance (its scale adapted to {scale:.3g}), then {rounds - burn} rounds of "
+                      f"differential-evolution steps from the chains' archive (DE-MCz)",
             "proposals": rounds * chains, "kept": len(kept), "outside_box": outside, "accepted": accepted,
             "acceptance": accepted / max(tried, 1), "distinct": distinct, "chains": chains, "chain": kept,
             "r_hat": dict(zip(problem.free, diag["r_hat"])), "ess": dict(zip(problem.free, diag["ess"])),
