@@ -313,7 +313,7 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     assert opt["search"]["converged"] and (glob["converged"] if glob else "--start" in opt["command"].split())
     post = data["posterior"]
     assert set(post["r_hat"]) == set(post["ess"]) == set(data["free"]) and min(post["ess"].values()) > 0
-    # a few hundred distinct states (269 of 640 kept under mode-75), at an acceptance a random walk keeps
+    # a few hundred distinct states of the 640 kept, at an acceptance neither stuck nor a walk of tiny steps
     assert post["distinct"] >= 200 and 0.1 < post["acceptance"] < 0.6 and len(post["samples"]) == post["kept"]
     assert post["distinct"] <= post["accepted"] + 16 and post["outside_box"] < post["proposals"]
     for claim, share in post["findings"].items():  # each chain's share: their mean is the share, their spread its se

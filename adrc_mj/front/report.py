@@ -170,7 +170,7 @@ def _parameters():
                f"<code>FIXED</code>), identified by <code>adrc-mj identify</code> under {fit['hypothesis']} to "
                f"Table 3's {', '.join(fit['fit'])} rows and the paper's findings (<code>models/identified.json</code>, "
                f"loss {fit['loss']:.3g}); posterior: {post['distinct']} distinct states of {post['proposals']} "
-               f"proposals (random-walk Metropolis, docs/mount.md)")
+               f"proposals (Metropolis: a random-walk burn-in, then DE-MCz; docs/mount.md)")
     out = [_table(header, rows, caption, "unknowns")]
     readme = model_path("README.md").read_text()
     section = readme.split("\n## Parameters\n", 1)[1].split("\n## ", 1)[0]

@@ -33,10 +33,11 @@ stage's best point; the best is the fit. After the posterior, a refit from its c
 lower (:func:`refit_from_posterior`). How each stage ended is recorded.
 
 **The uncertainty.** The Gauss-Newton (Laplace) covariance at the optimum, the singular values of the Jacobian in
-prior units and the parameter combinations they belong to; and a sampled posterior by random-walk Metropolis,
-16 chains side by side (one batch of replays per round), steps shaped by the Laplace covariance and scaled in a
-burn-in to a target acceptance. Its size, acceptance, distinct samples, R-hat and effective size are recorded,
-and each of the paper's findings is evaluated on every sample.
+prior units and the parameter combinations they belong to; and a sampled posterior by Metropolis, 16 chains side
+by side (one batch of replays per round): a burn-in of random-walk steps shaped by the Laplace covariance and
+scaled to a target acceptance, then differential-evolution steps from the chains' archive (DE-MCz), which take
+the shape of the ridge the chains walk. Its size, acceptance, distinct samples, R-hat and effective size are
+recorded, and each of the paper's findings is evaluated on every sample.
 
 Every evaluation is appended to a JSON Lines log: a killed identification reruns the same path (the search, the
 chains) and takes each known evaluation from the log, so it resumes to the same result.
