@@ -19,6 +19,10 @@ __all__ = ["TARGET_JE", "Request", "request", "rows", "title", "header", "cells"
 
 #: Table 3's costs, as the replay gives them
 MOUNT_COSTS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
+#: AM RESO's cell is replayed at these multiples of the physics step's substeps too: its loop on the identified
+#: mount is marginal (linearised |z| within 1e-3 of 1), so its J_e has no value converged in the step (1 % from a
+#: 4x finer step, ``scripts/convergence.py``), and its cell shows the range over the phases and these steps
+FINER_STEPS = (2, 4)
 
 
 @dataclass(frozen=True)
@@ -119,26 +123,39 @@ def rows(req: Request, progress=None):
 def _mount_rows(req: Request):
     """AM RESO at 450 is replayed at each of the disturbance's phases the identification averages over
     (:data:`adrc_mj.mount.identify.PHASES`; unless the overrides set the phase): the experiment's phase is unknown,
-    and where its loop is chaotic its J_e moves by up to 5 % with the phase; its cell is their mean ± std."""
+    and where its loop is chaotic its J_e moves by up to 5 % with the phase; its cell is their mean ± std at the
+    scenario's step, and beside it their range at that step and the :data:`FINER_STEPS` (its loop is marginal)."""
     from adrc_mj.mount.identify import cell_overrides
-    from adrc_mj.mount.replay import replay_many
+    from adrc_mj.mount.replay import replay_many, replay_scenario
 
-    plan = {obs: [{"observer": obs, "omega_o": w if w is not None else paper_row(3, obs)["omega_o"], "seed": s,
-                   "overrides": ov} for s in req.seeds for ov in cell_overrides(obs, req.overrides)]
-            for obs, w in req.observers}
-    results = iter(replay_many([r for runs in plan.values() for r in runs], scenario=req.scenario))
-    for obs, runs in plan.items():
-        mine = [next(results) for _ in runs]
-        row = {"observer": obs, "omega_o": runs[0]["omega_o"], "paper": _paper(3, obs)}
-        bad = [r for r in mine if r.costs is None]
+    def runs(obs, w, overrides):
+        return [{"observer": obs, "omega_o": w if w is not None else paper_row(3, obs)["omega_o"], "seed": s,
+                 "overrides": ov} for s in req.seeds for ov in cell_overrides(obs, overrides)]
+
+    substeps = replay_scenario(req.scenario, req.overrides).mount.substeps
+    plan = {obs: runs(obs, w, req.overrides) for obs, w in req.observers}
+    finer = {obs: [r for k in FINER_STEPS for r in runs(obs, w, {**req.overrides, "mount.substeps": k * substeps})]
+             for obs, w in req.observers if obs == "am-reso"}
+    results = iter(replay_many([r for group in (plan, finer) for rs in group.values() for r in rs],
+                               scenario=req.scenario))
+    mine = {obs: [next(results) for _ in rs] for obs, rs in plan.items()}
+    fine = {obs: [next(results) for _ in rs] for obs, rs in finer.items()}
+    for obs, rs in plan.items():
+        row = {"observer": obs, "omega_o": rs[0]["omega_o"], "paper": _paper(3, obs)}
+        bad = [r for r in mine[obs] + fine.get(obs, []) if r.costs is None]
         if bad:
             yield {**row, "status": bad[0].status, "error": bad[0].error}
             continue
         for key in MOUNT_COSTS:
-            values = [r.costs[key] for r in mine]
+            values = [r.costs[key] for r in mine[obs]]
             row[key] = float(np.mean(values))
-            if len(mine) > 1:
+            if len(values) > 1:
                 row[key + "_std"] = float(np.std(values))
+            if obs in fine and key in ("J_e", "J_u"):
+                every = values + [r.costs[key] for r in fine[obs]]
+                row[key + "_range"] = [float(min(every)), float(max(every))]
+        if obs in fine:
+            row["range_substeps"] = [substeps, *(k * substeps for k in FINER_STEPS)]
         yield {**row, "status": "saturated" if row["saturated"] else "ok"}
 
 
@@ -153,7 +170,9 @@ def title(req: Request) -> list[str]:
     if req.mount:
         lines = [f"Table 3: the experiment replayed on the MuJoCo mount ({name}), costs over t >= 5 s; J_e and J_u "
                  f"as means over the window (the comparison), integrals beside; each cell: ours / paper "
-                 f"(difference); AM RESO: mean ± std over the disturbance's phase (its loop can be chaotic)"]
+                 f"(difference); AM RESO: mean ± std over the disturbance's phase (its loop can be chaotic or "
+                 f"marginal), [its range over the phases at the physics step and at "
+                 f"{', '.join(f'{k}x' for k in FINER_STEPS)} finer ones] (no value converged in the step)"]
     elif req.expected:
         lines = [f"Table {req.number}: {name}, expected values in closed form; each cell: mean ± one-run std / paper "
                  f"(difference, paper's distance from the mean in one-run std)"]
@@ -177,6 +196,11 @@ def _num(x):
     return f"{x:.2f}" if abs(x) >= 1 else f"{x:.4f}"
 
 
+def _range(row: dict, key: str, scale: float) -> str:
+    lo, hi = row.get(key + "_range", (None, None))
+    return "" if lo is None else f" [{lo * scale:.3f}-{hi * scale:.3f}]"
+
+
 def _difference(ours: float, paper: float | None, std: float | None = None) -> str:
     if paper is None:  # an observer beyond the paper's
         return ""
@@ -195,8 +219,9 @@ def cells(req: Request, row: dict) -> list:
             return [row["observer"], f"{row['omega_o']:g}", ("-", f"{p_e}", ""), ("-", f"{p_u}", ""), "-", "-",
                     row["status"]]
         e, std_e, std_u = row["J_e"] * 1e6, row.get("J_e_std"), row.get("J_u_std")
-        ours_e = f"{e:.3f}" + (f" ± {std_e * 1e6:.3f}" if std_e is not None else "") + f" ({row['J_e_arcsec']:.3f}\")"
-        ours_u = f"{row['J_u']:.3f}" + (f" ± {std_u:.3f}" if std_u is not None else "")
+        ours_e = (f"{e:.3f}" + (f" ± {std_e * 1e6:.3f}" if std_e is not None else "") + _range(row, "J_e", 1e6)
+                  + f" ({row['J_e_arcsec']:.3f}\")")
+        ours_u = f"{row['J_u']:.3f}" + (f" ± {std_u:.3f}" if std_u is not None else "") + _range(row, "J_u", 1.0)
         status = row["status"] + (f" {100 * row['saturated']:.0f} % of the time" if row["saturated"] else "")
         return [row["observer"], f"{row['omega_o']:g}",
                 (ours_e, f"{p_e}", _difference(e, paper.get("J_e_1e-6"), std_e and std_e * 1e6)),

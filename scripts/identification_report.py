@@ -106,7 +106,7 @@ def main():
               + " | ".join(ju) + " |")
 
     print("\nThe paper's findings: the share of each posterior in which each holds, +- its standard error from the "
-          "spread of the 16 chains' own shares (at the optimum: yes/no)\n")
+          "spread of each chain's own share (at the optimum: yes/no)\n")
     claims = list(first["findings"])
     print("| finding | " + " | ".join(label[n] for n in fits) + " |")
     print("|---|" + "---|" * len(fits))

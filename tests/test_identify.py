@@ -9,7 +9,7 @@ import pytest
 from adrc_mj.core.paper import paper_row
 from adrc_mj.mount.identify import (AT_BEST, FIXED, HYPOTHESES, PARAMETERS, ROUNDING, Problem, chain_diagnostics,
                                     findings, identify, laplace, mode_grid, nominal, paper_targets, posterior,
-                                    refit_from_posterior, residual_names, scenario_overrides, _cma_stop,
+                                    refit_from_posterior, residual_names, scenario_overrides, typical_states, _cma_stop,
                                     _prediction_scores)
 from adrc_mj.mount.params import model_path
 from adrc_mj.mount.replay import replay_many
@@ -192,8 +192,8 @@ def test_the_posterior_sampler_draws_a_known_density():
     mean, cov = np.array([1.0, -2.0]), np.array([[0.04, 0.018], [0.018, 0.09]])
     post = posterior(_Gaussian(mean, cov), mean + 0.05, cov, proposals=6000, seed=3, progress=False)
     chain = np.array([r["x"] for r in post["chain"]])
-    assert 0.2 < post["acceptance"] < 0.5 and post["distinct"] <= post["accepted"] + 16
-    assert post["kept"] == len(post["chain"]) == 16 * (6000 // 16 - 8)
+    assert 0.2 < post["acceptance"] < 0.5 and post["distinct"] <= post["accepted"] + 4
+    assert post["chains"] == 4 and post["kept"] == len(post["chain"]) == 4 * (6000 // 4 - 32)
     assert np.allclose(chain.mean(axis=0), mean, atol=0.03)
     assert np.allclose(np.cov(chain.T), cov, rtol=0.2, atol=0.004)
 
@@ -209,6 +209,38 @@ def test_the_posterior_sampler_takes_the_shape_of_a_ridge_the_given_covariance_m
     chain = np.array([r["x"] for r in post["chain"]])
     assert (chain @ R[:, 0]).var() > 0.6 and 0.7 < (chain @ R[:, 1]).var() / 1e-4 < 1.4
     assert max(post["r_hat"].values()) < 1.1 and "DE-MCz" in post["method"]
+
+
+def test_an_archive_that_spans_the_ridge_lets_the_chains_cross_it_in_few_proposals():
+    # the ridge above at a tenth of the proposals: the chains from the optimum alone have not yet spread along it;
+    # from an archive that starts with states along it (as the search's profile leaves them) they have
+    R = np.array([[1.0, 1.0], [-1.0, 1.0]]) / np.sqrt(2.0)
+    ridge = R @ np.diag([1.0, 1e-4]) @ R.T
+    along = [t * R[:, 0] for t in np.linspace(-2.0, 2.0, 9)]
+    spread = {}
+    for name, start in (("alone", ()), ("archive", along)):
+        post = posterior(_Gaussian(np.zeros(2), ridge), np.zeros(2), 1e-4 * np.eye(2), proposals=320, seed=1,
+                         archive=start, progress=False)
+        spread[name] = (np.array([r["x"] for r in post["chain"]]) @ R[:, 0]).var()
+    assert spread["alone"] < 0.3 and 0.5 < spread["archive"] < 2.0
+    with pytest.raises(ValueError, match=r"archive state \[1.0\] is not allowed: each state a row of 2"):
+        posterior(_Gaussian(np.zeros(2), ridge), np.zeros(2), ridge, proposals=320, archive=[[0.0, 1.0], [1.0]])
+
+
+def test_the_typical_states_are_the_evaluated_ones_within_the_posteriors_typical_set_of_the_optimum():
+    class Visited(_Gaussian):
+        def __init__(self):
+            super().__init__(np.zeros(2), np.eye(2))
+            self.visited = {tuple(r["x"]): r for r in self.evaluate([[0.0, 0.0], [3.0, 0.0], [3.1, 0.0], [0, 1.0]])}
+            self.visited[(12.0, 0.0)] = {"x": [12.0, 0.0], "loss": 0.5}  # as low, but in another basin
+
+    # chi2_2(0.99) = 9.21: loss at most 4.61 above x's (4.5 and 0.5 in, 4.8 out) and a squared distance from x in
+    # cov's units of at most 9.21 (144 out); from x = (0, 1) (loss 0.5) the loss may reach 5.11, but (3, 0) lies at
+    # 10 (out), unless cov is 4 I (2.5 and 2.65 in)
+    pb = Visited()
+    assert typical_states(pb, np.zeros(2), np.eye(2)) == [[0.0, 0.0], [3.0, 0.0], [0.0, 1.0]]
+    assert typical_states(pb, np.array([0.0, 1.0]), np.eye(2)) == [[0.0, 0.0], [0.0, 1.0]]
+    assert typical_states(pb, np.array([0.0, 1.0]), 4 * np.eye(2)) == [[0.0, 0.0], [3.0, 0.0], [3.1, 0.0], [0.0, 1.0]]
 
 
 def test_the_chain_diagnostics_tell_mixed_chains_from_stuck_and_correlated_ones():
@@ -240,7 +272,7 @@ def test_a_longer_posterior_extends_a_shorter_ones_chains():
     short = posterior(_Gaussian(mean, cov), mean, cov, proposals=16 * 12, seed=2, progress=False)
     long = posterior(_Gaussian(mean, cov), mean, cov, proposals=16 * 20, seed=2, progress=False)
     assert long["kept"] == 16 * 12 and long["chain"][:len(short["chain"])] == short["chain"]
-    with pytest.raises(ValueError, match="proposals=128 is 8 round"):
+    with pytest.raises(ValueError, match="proposals=128 is 32 round"):
         posterior(_Gaussian(mean, cov), mean, cov, proposals=128, progress=False)
 
 
@@ -313,32 +345,34 @@ def test_the_committed_fits_record_a_converged_search_and_a_posterior(name):
     assert opt["search"]["converged"] and (glob["converged"] if glob else "--start" in opt["command"].split())
     post = data["posterior"]
     assert set(post["r_hat"]) == set(post["ess"]) == set(data["free"]) and min(post["ess"].values()) > 0
-    # a few hundred distinct states of the 640 kept, at an acceptance neither stuck nor a walk of tiny steps
+    # a few hundred distinct states of the 896 kept, at an acceptance neither stuck nor a walk of tiny steps
     assert post["distinct"] >= 200 and 0.1 < post["acceptance"] < 0.6 and len(post["samples"]) == post["kept"]
-    assert post["distinct"] <= post["accepted"] + 16 and post["outside_box"] < post["proposals"]
+    assert post["distinct"] <= post["accepted"] + post["chains"] and post["outside_box"] < post["proposals"]
+    assert post["archive_start"] > 0  # the differential-evolution archive starts with the search's states
     for claim, share in post["findings"].items():  # each chain's share: their mean is the share, their spread its se
         by_chain = np.array(post["findings_by_chain"][claim])
-        assert len(by_chain) == 16 and by_chain.mean() == pytest.approx(share, abs=1e-3)
-        assert post["findings_se"][claim] == pytest.approx(by_chain.std(ddof=1) / 4, abs=1e-3)
+        assert len(by_chain) == post["chains"] and by_chain.mean() == pytest.approx(share, abs=1e-3)
+        assert post["findings_se"][claim] == pytest.approx(by_chain.std(ddof=1) / np.sqrt(post["chains"]),
+                                                           abs=1e-3)
     assert len(data["laplace"]["singular_values"]) == len(data["free"]) and data["sigma_hat"] > 0
 
 
 def test_the_seeds_file_holds_cma_es_searches_and_the_committed_fits_end_at_or_below_them():
-    """``scripts/search_seeds.py``'s file: CMA-ES (``--global cma``) under each hypothesis and seed. mode-free's
-    committed fit, the profile's search from scratch, ends below every one of its hypothesis's (the reason the
-    profile is its global stage); a CMA-ES fit at or below its own seed's search (a refit from the posterior's
-    lowest state can only lower it); every search is recorded as it ended."""
+    """``scripts/search_seeds.py``'s file: CMA-ES (``--global cma``) under each hypothesis and seed. Each committed fit
+    is the best point known under its hypothesis: at or below every one of its hypothesis's searches. mode-free's is
+    the profile's search from scratch (the reason the profile is its global stage); mode-75's a search from scratch
+    or a refit from an earlier committed fit (``--start``: a CMA-ES search from scratch ends in a basin that depends
+    on the seed and the CPU's rounding, 16.3-17.2); every search is recorded as it ended."""
     searches = json.loads(model_path("identified-seeds.json").read_text())["searches"]
     for name in ("identified-mode-75.json", "identified-mode-free.json"):
         _, data = _committed(name)
-        command, glob = data["optimiser"]["command"], data["optimiser"]["search"]["global"]
-        assert glob is not None and "--start" not in command.split()  # a search from scratch
+        command, glob = data["optimiser"]["command"].split(), data["optimiser"]["search"]["global"]
         mine = [r for r in searches if r["hypothesis"] == data["hypothesis"]]
-        if "points" in glob:
-            assert data["hypothesis"] == "mode-free" and data["loss"] < min(r["loss"] for r in mine)
+        assert mine and data["loss"] <= min(r["loss"] for r in mine) + 1e-9
+        if data["hypothesis"] == "mode-free":
+            assert "--start" not in command and "points" in glob  # the profile, from scratch
         else:
-            own = [r for r in mine if r["seed"] == int(command.partition("--seed ")[2].split()[0])]
-            assert len(own) == 1 and data["loss"] <= own[0]["loss"] + 1e-9
+            assert (glob is None) == ("--start" in command)
     assert {r["hypothesis"] for r in searches} == set(HYPOTHESES) and all(r["global"]["stopped"] for r in searches)
 
 

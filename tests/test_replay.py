@@ -145,3 +145,11 @@ def test_table3_gives_am_reso_as_its_mean_over_the_disturbance_phase():
     assert "J_e_std" not in got["eso3"]  # one run: the other loops are not chaotic
     fixed = {r["observer"]: r for r in rows(request(3, overrides={"T": 6.0, "mount.disturbance.phase": PHASES[1]}))}
     assert fixed["am-reso"]["J_e"] == pytest.approx(alone[1], rel=1e-12) and "J_e_std" not in fixed["am-reso"]
+    # beside the mean, the range over the phases at the step and at 2x and 4x finer ones (a marginal loop)
+    n = MountParams().substeps
+    finer = [r.costs["J_e"] for r in replay_many([{"observer": "am-reso", "omega_o": 450.0, "overrides": {
+        "T": 6.0, "mount.disturbance.phase": p, "mount.substeps": k * n}} for k in (2, 4) for p in PHASES])]
+    assert got["am-reso"]["J_e_range"] == pytest.approx([min(alone + finer), max(alone + finer)], rel=1e-12)
+    assert got["am-reso"]["range_substeps"] == [n, 2 * n, 4 * n] and "J_e_range" not in got["eso3"]
+    assert fixed["am-reso"]["J_e_range"] == pytest.approx([min(alone[1], *finer[1::4]), max(alone[1], *finer[1::4])],
+                                                          rel=1e-12)

@@ -470,8 +470,10 @@ def cmd_identify(args):
                                     starts=args.starts, seed=args.seed,
                                     polish_nfev=args.jacobians, start=x_start, progress=not args.no_progress)
             lap = ident.laplace(problem, result["best"]["x"])
-            post = ident.posterior(problem, result["best"]["x"], lap["covariance"], proposals=args.posterior,
-                                   seed=args.seed + 1, progress=not args.no_progress) if args.posterior else None
+            best = result["best"]["x"]
+            post = ident.posterior(problem, best, lap["covariance"], proposals=args.posterior, seed=args.seed + 1,
+                                   archive=ident.typical_states(problem, best, lap["covariance"]),
+                                   progress=not args.no_progress) if args.posterior else None
             if post is not None:
                 refit = ident.refit_from_posterior(problem, result, post, polish_nfev=args.jacobians,
                                                    progress=not args.no_progress)
@@ -742,9 +744,9 @@ def _main(argv):
     p.add_argument("--population", type=int, default=16, help="CMA-ES's population: one batch of replays")
     p.add_argument("--starts", type=int, default=1,
                    help="local searches, from the global stage's best points (the profile maps the basins: one)")
-    p.add_argument("--jacobians", type=int, default=16, help="Jacobians each local search may take at most")
-    p.add_argument("--posterior", type=int, default=768,
-                   help="posterior proposals, 16 chains' worth per round (0: none)")
+    p.add_argument("--jacobians", type=int, default=32, help="Jacobians each local search may take at most")
+    p.add_argument("--posterior", type=int, default=1024,
+                   help="posterior proposals, 4 chains' worth per round (0: none)")
     p.add_argument("--rounding", type=int, default=None,
                    help="fit Table 3 with each cell moved within its printed rounding, by this seed's draw")
     p.add_argument("--start", default=None, help="an identification file: refit locally from its optimum")

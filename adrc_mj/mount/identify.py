@@ -33,10 +33,11 @@ stage's best point; the best is the fit. After the posterior, a refit from its c
 lower (:func:`refit_from_posterior`). How each stage ended is recorded.
 
 **The uncertainty.** The Gauss-Newton (Laplace) covariance at the optimum, the singular values of the Jacobian in
-prior units and the parameter combinations they belong to; and a sampled posterior by Metropolis, 16 chains side
+prior units and the parameter combinations they belong to; and a sampled posterior by Metropolis, 4 chains side
 by side (one batch of replays per round): a burn-in of random-walk steps shaped by the Laplace covariance and
-scaled to a target acceptance, then differential-evolution steps from the chains' archive (DE-MCz), which take
-the shape of the ridge the chains walk. Its size, acceptance, distinct samples, R-hat and effective size are
+scaled to a target acceptance, then differential-evolution steps from an archive (DE-MCz) that starts with the
+search's states in the optimum's typical set and grows by the chains' own, so the steps take the shape of the
+ridge the search and the chains walk. Its size, acceptance, distinct samples, R-hat and effective size are
 recorded, and each of the paper's findings is evaluated on every sample.
 
 Every evaluation is appended to a JSON Lines log: a killed identification reruns the same path (the search, the
@@ -534,7 +535,7 @@ def mode_grid(problem: Problem, points: int = GRID) -> np.ndarray:
 
 
 def identify(problem: Problem, global_stage: str | None = None, grid: int = GRID, generations: int = 20,
-             population: int = 16, starts: int = 1, seed: int = 0, polish_nfev: int = 16, start=None,
+             population: int = 16, starts: int = 1, seed: int = 0, polish_nfev: int = 32, start=None,
              progress: bool = True) -> dict:
     """The search. Global (``global_stage``): ``"profile"`` (the default where the mode is fitted with a flat prior,
     mode-free) holds the mode at each of ``grid`` values (:func:`mode_grid`) and fits the other unknowns there by
@@ -676,7 +677,7 @@ def _runs_summary(runs: list[dict]) -> dict:
             "starts_at_best": sum(r["loss"] <= lead["loss"] + max(0.01 * lead["loss"], AT_BEST) for r in runs)}
 
 
-def refit_from_posterior(problem: Problem, result: dict, post: dict, polish_nfev: int = 16,
+def refit_from_posterior(problem: Problem, result: dict, post: dict, polish_nfev: int = 32,
                          progress: bool = True) -> dict:
     """``result`` (:func:`identify`'s), with a local refit from the posterior chains' lowest state where that is
     below the search's best by more than :data:`AT_BEST`: least squares stops on its step tolerance where AM RESO's
@@ -780,8 +781,24 @@ def check_posterior(problem: Problem, proposals: int) -> None:
                SECONDS_PER_PERIOD)
 
 
-def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, seed: int = 1, burn_in: int = 8,
-              progress: bool = True) -> dict:
+def typical_states(problem: Problem, x, cov, level: float = 0.99) -> list[list[float]]:
+    """The states ``problem`` has evaluated (in order) in the optimum's typical set, where a Gaussian posterior at
+    ``x`` of covariance ``cov`` keeps the share ``level`` of its mass: within ``chi2_d(level)`` of ``x`` in
+    ``cov``'s Mahalanobis distance and at most ``chi2_d(level) / 2`` above its loss. They show how far the search
+    found the loss low around the optimum (the least squares' steps along the ridge); a state as low in another
+    basin (the mode's profile at another mode) is no draw of this posterior, and its differences would be jumps
+    out of it."""
+    from scipy.stats import chi2
+    x = np.asarray(x, dtype=float)
+    bound = chi2.ppf(level, len(x))
+    top = problem.evaluate(x)[0]["loss"] + 0.5 * bound
+    inv = np.linalg.pinv(np.asarray(cov, dtype=float))
+    return [row["x"] for row in problem.visited.values()
+            if row["loss"] <= top and (np.subtract(row["x"], x) @ inv @ np.subtract(row["x"], x)) <= bound]
+
+
+def posterior(problem: Problem, x, cov, proposals: int = 1024, chains: int = 4, seed: int = 1, burn_in: int = 32,
+              archive=(), progress: bool = True) -> dict:
     """Markov chain Monte Carlo, ``chains`` chains side by side from the optimum ``x``, ``proposals`` in all: each
     round proposes one step per chain, all evaluated as one batch and logged, and accepts each with probability
     ``min(1, p(y) / p(x))``, ``p = exp(-loss)`` inside the box and 0 outside it (a step out is rejected unevaluated).
@@ -790,14 +807,20 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
     towards an acceptance of :data:`TARGET_ACCEPTANCE` (from 2.38 / sqrt(d), a Robbins-Monro step on its log per
     round: ``exp(3 (rate - target) / sqrt(k + 1))``). After it, differential-evolution steps from an archive
     (DE-MCz, ter Braak & Vrugt 2008, Stat. Comput. 18: 435): ``x + gamma (z1 - z2) + e``, ``z1, z2`` two states
-    drawn from every chain's past (the archive grows by the chains' states each round), ``gamma`` as
-    :data:`JUMP_EVERY` says, ``e`` a random-walk step times :data:`JITTER`. The steps take the shape of the
-    chains' own spread, so they follow a ridge narrower than the Laplace picture (measured: the random walk
-    adapted to 0.12-0.18 of the Laplace covariance's scale, far below the 0.84 a Gaussian of that covariance would
-    take). The states after the burn-in are the posterior; the archive holds the past only, so a step's proposal
-    is symmetric given it. Nothing depends on ``proposals`` but the number of rounds, so a longer run repeats a
-    shorter one's rounds (from the log) and extends its chains. Recorded beside the acceptance: each parameter's
-    R-hat over the chains and its effective sample size (:func:`chain_diagnostics`).
+    drawn from the archive, ``gamma`` as :data:`JUMP_EVERY` says, ``e`` a random-walk step times :data:`JITTER`.
+    The archive starts with ``archive`` (fitted vectors, e.g. :func:`typical_states`, where ter Braak & Vrugt
+    draw its start from the prior) and grows by every chain's state each round; it holds the past only, so a
+    step's proposal is symmetric given it. The steps take the shape of the archive's spread, so they follow a
+    ridge narrower than the Laplace picture (measured: the random walk adapted to 0.12-0.18 of the Laplace
+    covariance's scale, far below the 0.84 a Gaussian of that covariance would take) and as long as the search
+    found it. Why 4 chains and the search's start: at 1024 proposals on a Gaussian of the shape the chains found
+    (8-d, 0.015-2.5 times the Laplace scale), 16 chains from the optimum alone mis-size the variances by a factor
+    e^2.9 and a 16 % share by +-0.16, 4 chains with the search's states by e^0.8 and +-0.09 (rms over 10 targets,
+    ``scripts/bench_posterior.py``): fewer, longer chains travel further along the ridge, and the archive's start
+    spans it. Still not converged at that budget: a share is good to about +-0.1, not its printed digits.
+    Nothing depends on ``proposals`` but the number of rounds, so a longer run repeats a shorter one's rounds (from
+    the log) and extends its chains. Recorded beside the acceptance: each parameter's R-hat over the chains and its
+    effective sample size (:func:`chain_diagnostics`).
 
     Why not independence sampling from the Laplace picture: the loss is not quadratic at its scale. AM RESO's loop
     saturates over much of the Laplace ellipsoid (the loss jumps by 100 and more), so a proposal drawn from it
@@ -812,7 +835,11 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
     chol = np.linalg.cholesky(np.asarray(cov) + 1e-12 * np.eye(d))
     rng = np.random.default_rng(seed)
     states = [problem.evaluate(x)[0]] * chains
-    archive = [x] * chains
+    seeds = [np.asarray(z, dtype=float) for z in archive]
+    if any(z.shape != (d,) or not np.isfinite(z).all() for z in seeds):
+        bad = next(z for z in seeds if z.shape != (d,) or not np.isfinite(z).all())
+        raise ValueError(f"archive state {bad.tolist()} is not allowed: each state a row of {d} finite values")
+    archive = [x] * chains + list(seeds)
     scale = 2.38 / math.sqrt(d)
     kept, accepted, outside, tried = [], 0, 0, 0
     bar = _bar(progress, rounds, "posterior")
@@ -852,9 +879,11 @@ def posterior(problem: Problem, x, cov, proposals: int = 768, chains: int = 16, 
     diag = chain_diagnostics(np.array([r["x"] for r in kept]).reshape(-1, chains, d))
     return {"method": f"{chains} chains from the optimum: {burn} burn-in rounds of a random walk on the Laplace "
                       f"covariance (its scale adapted to {scale:.3g}), then {rounds - burn} rounds of "
-                      f"differential-evolution steps from the chains' archive (DE-MCz)",
+                      f"differential-evolution steps from an archive (DE-MCz) that starts with {len(seeds)} "
+                      f"states of the search",
             "proposals": rounds * chains, "kept": len(kept), "outside_box": outside, "accepted": accepted,
             "acceptance": accepted / max(tried, 1), "distinct": distinct, "chains": chains, "chain": kept,
+            "archive_start": len(seeds),
             "r_hat": dict(zip(problem.free, diag["r_hat"])), "ess": dict(zip(problem.free, diag["ess"])),
             "best_loss": min(r["loss"] for r in kept)}
 
@@ -902,8 +931,9 @@ def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict
                 v = [r["costs"][o][c] for r in chain if c in r["costs"].get(o, {})]
                 if v:
                     cost_quantiles[f"{o} {c}"] = [float(np.quantile(v, q)) for q in (0.05, 0.5, 0.95)]
-        out["posterior"] = {k: post[k] for k in ("method", "proposals", "kept", "outside_box", "accepted",
-                                                 "acceptance", "distinct", "r_hat", "ess", "best_loss")}
+        out["posterior"] = {k: post[k] for k in ("method", "chains", "archive_start", "proposals", "kept",
+                                                 "outside_box", "accepted", "acceptance", "distinct", "r_hat",
+                                                 "ess", "best_loss")}
         # the kept states are round by round, chain after chain: each chain's share, and from their spread the
         # share's standard error (the chains are the independent replicates; states within one are correlated)
         per_chain = {c: np.array(h, dtype=float).reshape(-1, post["chains"]).mean(axis=0)
