@@ -811,7 +811,7 @@ def posterior(problem: Problem, x, cov, proposals: int = 1024, chains: int = 4, 
     The archive starts with ``archive`` (fitted vectors, e.g. :func:`typical_states`, where ter Braak & Vrugt
     draw its start from the prior) and grows by every chain's state each round; it holds the past only, so a
     step's proposal is symmetric given it. The steps take the shape of the archive's spread, so they follow a
-    ridge narrower than the Laplace picture (measured: the random walk adapted to 0.12-0.18 of the Laplace
+    ridge narrower than the Laplace picture (measured: the random walk adapts to 0.2-0.3 of the Laplace
     covariance's scale, far below the 0.84 a Gaussian of that covariance would take) and as long as the search
     found it. Why 4 chains and the search's start: at 1024 proposals on a Gaussian of the shape the chains found
     (8-d, 0.015-2.5 times the Laplace scale), 16 chains from the optimum alone mis-size the variances by a factor
@@ -935,7 +935,8 @@ def report(problem: Problem, result: dict, lap: dict, post: dict | None) -> dict
                                                  "outside_box", "accepted", "acceptance", "distinct", "r_hat",
                                                  "ess", "best_loss")}
         # the kept states are round by round, chain after chain: each chain's share, and from their spread the
-        # share's standard error (the chains are the independent replicates; states within one are correlated)
+        # share's standard error (the chains are the replicates; states within one are correlated, and as the
+        # chains share one archive the spread understates the error: scripts/bench_posterior.py)
         per_chain = {c: np.array(h, dtype=float).reshape(-1, post["chains"]).mean(axis=0)
                      for c, h in shares.items()}
         out["posterior"].update(parameters_5_50_95=quantiles, costs_5_50_95=cost_quantiles,
