@@ -20,8 +20,8 @@ __all__ = ["TARGET_JE", "Request", "request", "rows", "title", "header", "cells"
 #: Table 3's costs, as the replay gives them
 MOUNT_COSTS = ("J_e", "J_u", "J_e_arcsec", "J_e_int", "J_u_int", "saturated")
 #: AM RESO's cell is replayed at these multiples of the physics step's substeps too: its loop on the identified
-#: mount is marginal (linearised |z| within 1e-3 of 1), so its J_e has no value converged in the step (1 % from a
-#: 4x finer step, ``scripts/convergence.py``), and its cell shows the range over the phases and these steps
+#: mount is near marginal (linearised |z| within 1e-3 of 1), where its J_e can move with the step (1 % from a 4x
+#: finer step at an earlier fit, ``scripts/convergence.py``), so its cell shows its range over the phases and steps
 FINER_STEPS = (2, 4)
 
 
@@ -124,7 +124,7 @@ def _mount_rows(req: Request):
     """AM RESO at 450 is replayed at each of the disturbance's phases the identification averages over
     (:data:`adrc_mj.mount.identify.PHASES`; unless the overrides set the phase): the experiment's phase is unknown,
     and where its loop is chaotic its J_e moves by up to 5 % with the phase; its cell is their mean ± std at the
-    scenario's step, and beside it their range at that step and the :data:`FINER_STEPS` (its loop is marginal)."""
+    scenario's step, and beside it their range at that step and the :data:`FINER_STEPS` (its loop can be marginal)."""
     from adrc_mj.mount.identify import cell_overrides
     from adrc_mj.mount.replay import replay_many, replay_scenario
 
@@ -170,9 +170,8 @@ def title(req: Request) -> list[str]:
     if req.mount:
         lines = [f"Table 3: the experiment replayed on the MuJoCo mount ({name}), costs over t >= 5 s; J_e and J_u "
                  f"as means over the window (the comparison), integrals beside; each cell: ours / paper "
-                 f"(difference); AM RESO: mean ± std over the disturbance's phase (its loop can be chaotic or "
-                 f"marginal), [its range over the phases at the physics step and at "
-                 f"{', '.join(f'{k}x' for k in FINER_STEPS)} finer ones] (no value converged in the step)"]
+                 f"(difference); AM RESO: mean ± std [range] over the disturbance's phase, the range also over "
+                 f"{' and '.join(f'{k}x' for k in FINER_STEPS)} finer physics steps (its loop can be marginal)"]
     elif req.expected:
         lines = [f"Table {req.number}: {name}, expected values in closed form; each cell: mean ± one-run std / paper "
                  f"(difference, paper's distance from the mean in one-run std)"]

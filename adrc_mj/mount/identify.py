@@ -68,8 +68,8 @@ PROBES = (380.0, 600.0)
 PROBE_T = 8.0  # s: a destabilised loop shows within it; its J_e is over t >= 5 s, as at 450
 #: the disturbance's phases at which AM RESO at 450 is replayed, its cells and spectrum the mean over them: its loop
 #: can be chaotic (at an earlier mode-free fit, 149 rad/s, a 1e-4 change of any parameter or of the phase moved one
-#: phase's J_e by 7-23 %, the four phases' mean by 0.3-8 %; at the committed one, 139 rad/s, by at most 0.4 % and
-#: 0.13 %), and the experiment's phase is unknown; the mean over four cuts that jitter to about half of SIGMA
+#: phase's J_e by 7-23 %, the four phases' mean by 0.3-8 %; at the committed one, 136 rad/s, by at most 0.13 % and
+#: 0.06 %, but one phase of the four sits 40 % below the others), and the experiment's phase is unknown
 PHASES = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 PEAK_BAND = (70.0, 80.0)
 PEAK_SEARCH = (50.0, 110.0)
