@@ -4,6 +4,7 @@ import fcntl
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -158,8 +159,12 @@ def test_a_grid_point_that_raises_is_a_row_and_the_sweep_completes(tmp_path):
     assert rows[(100.0, math.inf)]["status"] == "ok"
     assert rows[(100.0, 1)]["status"] == "error"
     assert rows[(100.0, 1)]["error"].startswith("|tau| reaches") and "controller.tau_max=1" in rows[(100.0, 1)]["error"]
-    assert rows[(1e8, math.inf)]["status"] == "unstable"  # the poles at 1e8 rad/s, rounded, are not all stable
-    assert rows[(1e8, math.inf)]["error"].startswith("closed loop with eso3 is unstable")
+    # at 1e8 rad/s the poles, rounded, are not all stable on some CPUs (LAPACK's rounding); where they are, the
+    # cost grid that resolves them (~1e8 sub-steps a second) is refused before it is allocated
+    bad = rows[(1e8, math.inf)]
+    assert (bad["status"] == "unstable" and bad["error"].startswith("closed loop with eso3 is unstable")) or (
+        bad["status"] == "error" and re.match(r"the cost grid of [\d,]+ sub-steps .* is not allowed: it needs about",
+                                              bad["error"])), bad
     with pytest.raises(ValueError, match=r"omega_o=1000000000000.0 is not allowed: .* <= 100,000,000"):
         grid("sim-clean", ["eso3"], [1e12], [0])  # omega_o^n overflows beyond
     assert sweep(runs, out, n_jobs=1, progress=False) == {"done": 0, "skipped": 4}  # the rerun does not abort
@@ -455,10 +460,12 @@ def test_table3_with_rows_that_could_not_be_computed_exits_nonzero(capsys):
 
     from adrc_mj.front.cli import main
     from adrc_mj.mount.identify import PHASES
+    from adrc_mj.tables import FINER_STEPS
     with warnings.catch_warnings(record=True) as caught:  # MuJoCo's resets warn, one per simulation
         warnings.simplefilter("always")
         assert main(["table", "3", "--set", "mount.disturbance.amplitude=1e300"]) == 2
-    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == 5 + len(PHASES)  # AM RESO per phase
+    # AM RESO per phase, at the step and at the finer ones
+    assert len([w for w in caught if "MuJoCo warned" in str(w.message)]) == 5 + len(PHASES) * (1 + len(FINER_STEPS))
     out, err = capsys.readouterr()
     assert out.count("| failed |") == 6 and "Table 3: no result for eso3, eso5, reso" in err
 

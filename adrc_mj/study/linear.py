@@ -317,6 +317,10 @@ class CostGrid:
         signal-major, so that each signal's rows are one matrix and its samples come out contiguous."""
         rows = self._rows.get(mode)
         if rows is None or rows.shape[1] <= K:
+            from adrc_mj.core.validation import check_budget
+            p, n = self.loop.cost_rows[mode].shape  # a loop as fast as omega_o = 1e8 needs ~1e8 sub-steps a second
+            check_budget(f"the cost grid of {K + 1:,} sub-steps of h = {self.h:.3g} s (the loop's fastest mode "
+                         f"resolved)", K + 1, 2 * p * n * 8)  # the powers and their transposed copy
             powers = row_powers(self.loop.cost_rows[mode], self.step[mode], K)
             self._rows[mode] = rows = np.ascontiguousarray(powers.transpose(1, 0, 2))
         return rows[:, :K + 1]
