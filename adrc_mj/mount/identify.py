@@ -793,8 +793,9 @@ def typical_states(problem: Problem, x, cov, level: float = 0.99) -> list[list[f
     bound = chi2.ppf(level, len(x))
     top = problem.evaluate(x)[0]["loss"] + 0.5 * bound
     inv = np.linalg.pinv(np.asarray(cov, dtype=float))
-    return [row["x"] for row in problem.visited.values()
-            if row["loss"] <= top and (np.subtract(row["x"], x) @ inv @ np.subtract(row["x"], x)) <= bound]
+    low = [row["x"] for row in problem.visited.values() if row["loss"] <= top]
+    gap = np.asarray(low, dtype=float).reshape(len(low), len(x)) - x
+    return [z for z, m in zip(low, np.einsum("ij,jk,ik->i", gap, inv, gap)) if m <= bound]
 
 
 def posterior(problem: Problem, x, cov, proposals: int = 1024, chains: int = 4, seed: int = 1, burn_in: int = 32,
@@ -836,8 +837,8 @@ def posterior(problem: Problem, x, cov, proposals: int = 1024, chains: int = 4, 
     rng = np.random.default_rng(seed)
     states = [problem.evaluate(x)[0]] * chains
     seeds = [np.asarray(z, dtype=float) for z in archive]
-    if any(z.shape != (d,) or not np.isfinite(z).all() for z in seeds):
-        bad = next(z for z in seeds if z.shape != (d,) or not np.isfinite(z).all())
+    bad = next((z for z in seeds if z.shape != (d,) or not np.isfinite(z).all()), None)
+    if bad is not None:
         raise ValueError(f"archive state {bad.tolist()} is not allowed: each state a row of {d} finite values")
     archive = [x] * chains + list(seeds)
     scale = 2.38 / math.sqrt(d)

@@ -33,6 +33,7 @@ from scipy.linalg import expm
 
 from adrc_mj.core import metrics
 from adrc_mj.core.observers import NonlinearObserver, Observer, Unstable
+from adrc_mj.core.validation import check_budget, check_time
 from adrc_mj.study.scenarios import LinearScenario
 
 CHUNK = 256
@@ -135,8 +136,6 @@ def check_request(scn: LinearScenario, n_seeds: int, seconds_per_sample: float =
     """Refuse a run out of proportion (a huge T, a tiny dt) before anything is allocated or run: ValueError
     naming T, dt and the estimate (:func:`validation.check_time`, :func:`validation.check_budget`). The costs
     per output sample are lower bounds, so that only the surely too large is refused."""
-    from adrc_mj.core.validation import check_budget, check_time
-
     n = scn.T / scn.dt * n_seeds
     what = f"T={scn.T:g}, dt={scn.dt:g} with {n_seeds} seed(s) ({n:.3g} output samples)"
     check_time(what, n, seconds_per_sample)
@@ -317,7 +316,6 @@ class CostGrid:
         signal-major, so that each signal's rows are one matrix and its samples come out contiguous."""
         rows = self._rows.get(mode)
         if rows is None or rows.shape[1] <= K:
-            from adrc_mj.core.validation import check_budget
             p, n = self.loop.cost_rows[mode].shape  # a loop as fast as omega_o = 1e8 needs ~1e8 sub-steps a second
             check_budget(f"the cost grid of {K + 1:,} sub-steps of h = {self.h:.3g} s (the loop's fastest mode "
                          f"resolved)", K + 1, 2 * p * n * 8)  # the powers and their transposed copy
